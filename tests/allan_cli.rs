@@ -405,3 +405,60 @@ fn f64le_reads_the_same_numbers_as_text_and_skips_non_finite_rows() {
     assert!(!strict.status.success());
     assert!(String::from_utf8_lossy(&strict.stderr).contains("byte offset 800:"));
 }
+
+#[test]
+fn large_f64le_files_read_in_parallel_give_the_sequential_numbers() {
+    // Above 8 MiB a one-column f64le file is read by several threads (--threads 2); the
+    // sequential reader (--threads 1) is the one checked against text above. Same samples,
+    // so the same JSON (the engine's numbers do not depend on the thread count).
+    let dir = tmp("f64le-parallel");
+    let mut g = Gauss(29);
+    let rows = 1_200_001; // odd: the two threads' parts differ in length
+    let mut y: Vec<f64> = (0..rows).map(|_| 0.01 * g.next()).collect();
+    let write = |name: &str, v: &[f64]| {
+        let p = dir.join(name);
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        std::fs::write(&p, bytes).unwrap_or_else(|e| panic!("{e}"));
+        p.to_str().unwrap_or_default().to_string()
+    };
+    let good = write("big.f64", &y);
+    let args = |file: &str, threads: &str| {
+        run(&[
+            "--input",
+            file,
+            "--input-format",
+            "f64le",
+            "--rate",
+            "100",
+            "--scale",
+            "0.5",
+            "--json",
+            "--threads",
+            threads,
+        ])
+    };
+    let (seq, par) = (args(&good, "1"), args(&good, "2"));
+    assert!(
+        par.status.success(),
+        "{}",
+        String::from_utf8_lossy(&par.stderr)
+    );
+    assert_eq!(seq.stdout, par.stdout);
+    let v: Value = serde_json::from_slice(&par.stdout).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(v["n_terms"][0], rows - 1);
+    // White noise of std 0.005 rad/s per sample after --scale: OADEV at m = 1 is the std.
+    let d0 = num(&v, "/deviation/0");
+    assert!((d0 / 0.005 - 1.0).abs() < 0.01, "{d0}");
+
+    // A NaN in the second thread's part: the parallel reader hands over to the sequential
+    // one, which skips the row with its byte offset.
+    y[900_000] = f64::NAN;
+    let bad = write("bad.f64", &y);
+    let (seq, par) = (args(&bad, "1"), args(&bad, "2"));
+    let err = String::from_utf8_lossy(&par.stderr);
+    assert!(par.status.success(), "{err}");
+    assert!(err.contains("byte offset 7200000:"), "{err}");
+    assert_eq!(seq.stdout, par.stdout);
+    let v: Value = serde_json::from_slice(&par.stdout).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(v["n_terms"][0], rows - 2);
+}

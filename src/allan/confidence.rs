@@ -143,15 +143,37 @@ fn normal_quantile(p: f64) -> f64 {
     }
 }
 
+/// From this many degrees of freedom on, [`chi2_quantile`] is the Cornish–Fisher
+/// expansion (its truncation error is below 1e-13 relative there; the incomplete-gamma
+/// iteration would need O(sqrt k) terms per evaluation).
+const CORNISH_FISHER_K: f64 = 1e4;
+
+/// Cornish–Fisher expansion of the chi-square quantile at the normal quantile `z`
+/// (Abramowitz & Stegun 26.4.18 with the terms through `k^{-3/2}`):
+/// `x = k + sqrt(2k) z + 2/3 (z^2 - 1) + (z^3 - 7z) / (9 sqrt(2k))
+///      - (6z^4 + 14z^2 - 32) / (405 k) + (9z^5 + 256z^3 - 433z) / (4860 k sqrt(2k))`.
+/// The error is O(k^{-2}) absolute; the start `z` (~1e-9 relative) adds at most
+/// `sqrt(2 / k) 1e-9` relative.
+fn cornish_fisher(z: f64, k: f64) -> f64 {
+    let s = (2.0 * k).sqrt();
+    let (z2, z3) = (z * z, z * z * z);
+    k + s * z + 2.0 / 3.0 * (z2 - 1.0) + (z3 - 7.0 * z) / (9.0 * s)
+        - (6.0 * z2 * z2 + 14.0 * z2 - 32.0) / (405.0 * k)
+        + (9.0 * z3 * z2 + 256.0 * z3 - 433.0 * z) / (4860.0 * k * s)
+}
+
 /// Chi-square quantile: the x with P(chi2_k <= x) = p, for k > 0 degrees of freedom
 /// (k need not be an integer). Returns NaN for p outside (0, 1) or k <= 0.
 pub fn chi2_quantile(p: f64, k: f64) -> f64 {
     if !(p > 0.0 && p < 1.0 && k > 0.0 && k.is_finite()) {
         return f64::NAN;
     }
+    let z = normal_quantile(p);
+    if k >= CORNISH_FISHER_K {
+        return cornish_fisher(z, k);
+    }
     let a = 0.5 * k;
     // Wilson–Hilferty start for chi2, in units of the gamma variable g = x / 2.
-    let z = normal_quantile(p);
     let h = 2.0 / (9.0 * k);
     let wh = k * (1.0 - h + z * h.sqrt()).powi(3);
     let mut g = if wh > 0.0 && k > 0.5 {
@@ -435,6 +457,29 @@ mod tests {
         let big = chi2_quantile(0.5, 1e6);
         assert!(rel(big, 1e6 - 2.0 / 3.0) < 1e-9);
         assert!(chi2_quantile(0.0, 3.0).is_nan());
+    }
+
+    #[test]
+    fn large_k_quantiles_match_reference_values() {
+        // scipy.stats.chi2.ppf at the one-sigma tails and a far tail (Cornish–Fisher side).
+        let p = 0.5 * (1.0 - ONE_SIGMA);
+        let cases = [
+            (p, 2e4, 19_800.003_334_823_487),
+            (1.0 - p, 2e4, 20_199.996_668_139_538),
+            (p, 1e5, 99_552.787_895_509_1),
+            (1.0 - p, 1e5, 100_447.212_105_083_5),
+            (p, 3.3e6, 3_297_430.953_743_775_4),
+            (1.0 - p, 3.3e6, 3_302_569.046_256_242_3),
+            (0.001, 5e4, 49_028.479_631_383_67),
+        ];
+        for (p, k, want) in cases {
+            let got = chi2_quantile(p, k);
+            assert!(rel(got, want) < 1e-11, "p={p} k={k}: {got} vs {want}");
+        }
+        // Both sides of the switch agree.
+        let below = chi2_quantile(p, CORNISH_FISHER_K * (1.0 - 1e-12));
+        let above = chi2_quantile(p, CORNISH_FISHER_K);
+        assert!(rel(below, above) < 1e-10, "{below} vs {above}");
     }
 
     #[test]

@@ -15,16 +15,16 @@
 //! ([`super::integrate::phase_from_rate`], in chunks over the threads; angle data are
 //! used in place), then every tau is
 //! one pass of [`super::kernels`], and the automatic noise ID reads the same phase
-//! ([`super::noise_id`]). [`compute_threads`] spreads these independent tasks over threads
+//! ([`super::noise_id`]; at m >= 8 its decimation, gathered during the integration). [`compute_threads`] spreads these independent tasks over threads
 //! with identical results. When the rounded phase is ill conditioned (`kappa >`
 //! [`KAPPA_MAX`]) the compensated `hi + lo` angle is used instead (slower, exact).
 
 use std::borrow::Cow;
 
 use super::confidence::{confidence_bounds, edf_greenhall, ONE_SIGMA};
-use super::integrate::{integrate_rate, phase_from_rate, Angle};
+use super::integrate::{integrate_rate, phase_from_rate, Angle, DECIMATION};
 use super::kernels::{angle_sum, modified_sum, overlapping_sums, strided_sum, BLOCK};
-use super::noise_id::{autocorr_noise_id, noise_id_at, NoiseId};
+use super::noise_id::{autocorr_noise_id, noise_id_at, noise_id_decimated, NoiseId};
 use super::parallel::run_tasks;
 use super::taus::TauGrid;
 use super::AllanError;
@@ -34,7 +34,7 @@ use super::AllanError;
 pub const KAPPA_MAX: f64 = 2.5e-10;
 
 /// Term indices per task of the blocked overlapping sums.
-const CHUNK: usize = 16 * BLOCK;
+const CHUNK: usize = 8 * BLOCK;
 
 /// Input data: rate ("frequency") samples or angle ("phase") points, both at period tau0.
 #[derive(Debug, Clone, Copy)]
@@ -170,6 +170,8 @@ enum Phase<'a> {
 /// Data prepared once for many taus: the phase plus the raw series for noise ID.
 struct Prepared<'a> {
     phase: Phase<'a>,
+    /// Every [`DECIMATION`]-th point of a plain phase made from rate data.
+    dec: Option<Vec<f64>>,
     raw: &'a [f64],
     is_angle: bool,
 }
@@ -202,23 +204,24 @@ fn prepare<'a>(data: Data<'a>, tau0: f64, threads: usize) -> Result<Prepared<'a>
         Data::Rate(r) => (r, false),
         Data::Angle(a) => (a, true),
     };
-    let phase = if is_angle {
+    let (phase, dec) = if is_angle {
         check_finite(raw)?;
-        Phase::Plain(Cow::Borrowed(raw))
+        (Phase::Plain(Cow::Borrowed(raw)), None)
     } else {
         match phase_from_rate(raw, tau0, threads) {
-            Some((x, kappa)) if kappa <= KAPPA_MAX => Phase::Plain(Cow::Owned(x)),
+            Some(p) if p.kappa <= KAPPA_MAX => (Phase::Plain(Cow::Owned(p.x)), Some(p.dec)),
             rejected => {
                 // Ill conditioned, or a sum that is not finite: a non-finite sample
                 // (the error) or overflow (left to the compensated path).
                 drop(rejected);
                 check_finite(raw)?;
-                Phase::Compensated(integrate_rate(raw, tau0))
+                (Phase::Compensated(integrate_rate(raw, tau0)), None)
             }
         }
     };
     Ok(Prepared {
         phase,
+        dec,
         raw,
         is_angle,
     })
@@ -373,7 +376,12 @@ pub fn compute_threads(
         },
         Task::One(i) => Done::One(sum_at(stat, &p.phase, ms[*i], stat.n_terms(n, ms[*i]))),
         Task::Id(i) => Done::Id(match &p.phase {
-            Phase::Plain(x) => Ok(noise_id_at(x, ms[*i], p.is_angle, dmax)),
+            Phase::Plain(x) => Ok(match &p.dec {
+                Some(dec) if ms[*i] % DECIMATION == 0 => {
+                    noise_id_decimated(x.len(), dec, ms[*i], p.is_angle, dmax)
+                }
+                _ => noise_id_at(x, ms[*i], p.is_angle, dmax),
+            }),
             Phase::Compensated(_) => autocorr_noise_id(p.raw, ms[*i], p.is_angle, dmax),
         }),
     });

@@ -14,19 +14,38 @@
 //! block is read from memory about once per distinct offset instead of three times per tau.
 //! Inside a block the squares go to [`LANES`] independent accumulators (the compiler turns
 //! them into SIMD), and block sums are added in block order. All terms are positive, so the
-//! plain blocked sum has relative error below `(BLOCK / LANES + blocks) eps`, about 1e-13 at
-//! `N = 10^7`, far inside the 1e-9 the engine promises.
+//! plain blocked sum has relative error below `(BLOCK / LANES + blocks) eps`, about 5e-13 at
+//! `N = 10^7`, far inside the 1e-9 the engine promises. Blocks of 2^15 terms (256 KiB per
+//! region, a few regions live in L2) leave only the offsets `>= BLOCK` (cluster sizes from
+//! 2^14 on) to stream from memory once each; the sums run on AVX2 where the CPU has it.
 
 use super::integrate::{diff2, diff3, Angle, KahanSum};
 
 /// Terms per block of the blocked sums.
-pub(crate) const BLOCK: usize = 4096;
+pub(crate) const BLOCK: usize = 1 << 15;
 /// Independent accumulators in a block.
-const LANES: usize = 8;
+const LANES: usize = 16;
+
+/// Elements ahead of the farthest stream that [`block_sum`] asks the cache to fetch.
+const PREFETCH: usize = 512;
+
+/// A hint to fetch the cache line at `p` (never faults, whatever `p` is).
+#[inline(always)]
+fn prefetch(p: *const f64) {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    // SAFETY: a prefetch is only a hint: it never dereferences `p` architecturally and
+    // cannot fault, for any address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.cast::<i8>())
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
 
 /// Sum of `d2_k^2` (span 2) or `d3_k^2` (span 3) over `k in lo..hi` at cluster size `m`
 /// (the caller guarantees `hi + span m <= x.len()`).
-#[inline]
+#[inline(always)]
 fn block_sum(x: &[f64], m: usize, span: usize, lo: usize, hi: usize) -> f64 {
     let len = hi - lo;
     let a = &x[lo..hi];
@@ -45,7 +64,10 @@ fn block_sum(x: &[f64], m: usize, span: usize, lo: usize, hi: usize) -> f64 {
             .iter()
             .zip(bc.remainder())
             .zip(cc.remainder());
-        for ((a, b), c) in ac.zip(bc).zip(cc) {
+        let ahead = c.as_ptr().wrapping_add(PREFETCH);
+        for (j, ((a, b), c)) in ac.zip(bc).zip(cc).enumerate() {
+            prefetch(ahead.wrapping_add(j * LANES));
+            prefetch(ahead.wrapping_add(j * LANES + 8));
             for l in 0..LANES {
                 let d = (c[l] - b[l]) - (b[l] - a[l]);
                 acc[l] += d * d;
@@ -88,7 +110,38 @@ fn block_sum(x: &[f64], m: usize, span: usize, lo: usize, hi: usize) -> f64 {
 /// Overlapping sums for every `m` in `ms` over the term indices `range` (a whole number of
 /// [`BLOCK`]s from a block boundary, as the caller splits the work): entry `i` is the sum of
 /// the squared span-`span` differences at `ms[i]` over the k in `range` that have a term.
+/// Runs the AVX2 build of the same code where the CPU has it (bit-identical: the same
+/// operations in the same order, Rust never contracts a multiply and an add).
 pub(crate) fn overlapping_sums(
+    x: &[f64],
+    ms: &[usize],
+    span: usize,
+    range: std::ops::Range<usize>,
+) -> Vec<f64> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU reports AVX2, the only feature `overlapping_sums_avx2` enables.
+        return unsafe { overlapping_sums_avx2(x, ms, span, range) };
+    }
+    overlapping_sums_impl(x, ms, span, range)
+}
+
+/// [`overlapping_sums_impl`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn overlapping_sums_avx2(
+    x: &[f64],
+    ms: &[usize],
+    span: usize,
+    range: std::ops::Range<usize>,
+) -> Vec<f64> {
+    overlapping_sums_impl(x, ms, span, range)
+}
+
+/// The portable body of [`overlapping_sums`].
+#[inline(always)]
+fn overlapping_sums_impl(
     x: &[f64],
     ms: &[usize],
     span: usize,

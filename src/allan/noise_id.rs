@@ -304,6 +304,34 @@ pub(crate) fn noise_id_at(x: &[f64], m: usize, is_angle: bool, dmax: u32) -> Opt
     }
 }
 
+/// [`noise_id_at`] from the decimated phase `dec` (`dec[j] = x_{jD}`, `D` =
+/// [`super::integrate::DECIMATION`], from the phase integration) for `m` a multiple of
+/// `D`, `n_points` the length of the whole phase: the same points, so the same result,
+/// without reading the whole 80 MB phase at a large stride.
+pub(crate) fn noise_id_decimated(
+    n_points: usize,
+    dec: &[f64],
+    m: usize,
+    is_angle: bool,
+    dmax: u32,
+) -> Option<NoiseId> {
+    let stride = m / super::integrate::DECIMATION;
+    if stride == 0 {
+        return None;
+    }
+    if stride >= COPY_STRIDE {
+        let xd: Vec<f64> = dec
+            .iter()
+            .step_by(stride)
+            .take(MAX_POINTS + 1)
+            .copied()
+            .collect();
+        noise_id_from_phase(n_points, &xd, 1, m, is_angle, dmax)
+    } else {
+        noise_id_from_phase(n_points, dec, stride, m, is_angle, dmax)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -392,6 +420,17 @@ mod tests {
                 Some(*acc)
             })
             .collect();
+        // The decimated phase gives the same answers as the whole one.
+        let dec: Vec<f64> = long.iter().step_by(8).copied().collect();
+        for m in [8usize, 16, 64, 512, 4096] {
+            for is_angle in [false, true] {
+                assert_eq!(
+                    noise_id_decimated(long.len(), &dec, m, is_angle, 2),
+                    noise_id_at(&long, m, is_angle, 2),
+                    "m {m} angle {is_angle}"
+                );
+            }
+        }
         for is_angle in [false, true] {
             let direct = noise_id_from_phase(long.len(), &long, 8, 8, is_angle, 2);
             assert!(direct.is_some());

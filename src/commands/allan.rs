@@ -147,6 +147,14 @@ fn grid(taus: &str) -> anyhow::Result<TauGrid> {
     })
 }
 
+/// `--threads`: 0 is every core.
+fn resolve_threads(threads: usize) -> usize {
+    match threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+}
+
 fn load(args: &Args) -> anyhow::Result<(Channels, String)> {
     match (&args.dump, args.input.is_empty()) {
         (Some(_), false) => anyhow::bail!("give a dump or --input, not both"),
@@ -171,6 +179,7 @@ fn load(args: &Args) -> anyhow::Result<(Channels, String)> {
                 strict: args.strict,
                 f64le: args.input_format == InputFormat::F64le,
                 f64_columns: args.f64_columns,
+                threads: resolve_threads(args.threads),
             };
             let mut all: Option<Channels> = None;
             for path in &args.input {
@@ -209,10 +218,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         grid: grid(&args.taus)?,
         ..AllanConfig::oadev_octave()
     };
-    let threads = match args.threads {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        n => n,
-    };
+    let threads = resolve_threads(args.threads);
     let t_start = Instant::now();
     let (ch, sources) = load(&args)?;
     let load_time = t_start.elapsed();

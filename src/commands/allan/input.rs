@@ -20,6 +20,8 @@ use vgyro::frame::RxFrame;
 use vgyro::process::Processor;
 use vgyro_protocol::Decoder;
 
+mod parallel;
+
 /// Input errors, each naming the file and the line or byte offset.
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
@@ -78,6 +80,8 @@ pub struct ColumnSpec {
     pub f64le: bool,
     /// Values per row in an f64le file.
     pub f64_columns: usize,
+    /// Threads for reading a plain one-column f64le file (1: the sequential reader).
+    pub threads: usize,
 }
 
 /// Rows with bad values are warned about individually up to this many per file.
@@ -221,7 +225,15 @@ pub fn read_columns(
     } else {
         Box::new(counting)
     };
-    let data = if spec.f64le {
+    let parallel = if spec.f64le && !gz && spec.f64_columns == 1 && spec.columns == [1] {
+        parallel::read_f64le_parallel(path, len, spec)?
+    } else {
+        None
+    };
+    let data = if let Some(column) = parallel {
+        progress.set(len);
+        vec![column]
+    } else if spec.f64le {
         read_f64le(path, reader, spec, &mut progress, if gz { 0 } else { len })?
     } else {
         read_text(path, reader, spec, &mut progress)?

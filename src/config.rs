@@ -59,6 +59,8 @@ struct RawConfig {
     attitude: Option<RawAttitude>,
     #[serde(default)]
     udp: Option<crate::udp::UdpConfigRaw>,
+    #[serde(default)]
+    rerun: Option<crate::telemetry::RerunConfigRaw>,
 }
 
 /// `[attitude]`: the second-level filter. Every key is optional (defaults:
@@ -208,6 +210,7 @@ fn default_backoff_max() -> u64 {
 struct RawRun {
     source: Option<String>,
     report_period_s: Option<f64>,
+    health_period_s: Option<f64>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -345,6 +348,10 @@ pub struct Config {
     pub attitude: Option<crate::attitude::AttitudeSettings>,
     /// UDP forwarding of the outputs; `None` without a `[udp]` table.
     pub udp: Option<crate::udp::UdpConfig>,
+    /// The Rerun viewer feed; `None` without a `[rerun]` table.
+    pub rerun: Option<crate::telemetry::RerunSettings>,
+    /// Host time between health lines, s (`[run] health_period_s`).
+    pub health_period_s: f64,
 }
 
 impl Config {
@@ -613,6 +620,21 @@ fn validate(
         Some(u) => Some(u.validate("udp").map_err(|e| invalid(&e.key, e.message))?),
     };
 
+    let rerun = match &raw.rerun {
+        None => None,
+        Some(r) => Some(
+            r.validate("rerun")
+                .map_err(|e| invalid(&e.key, e.message))?,
+        ),
+    };
+    let health_period_s = raw.run.health_period_s.unwrap_or(10.0);
+    if !(health_period_s.is_finite() && (0.1..=86_400.0).contains(&health_period_s)) {
+        return Err(invalid(
+            "run.health_period_s",
+            format!("must be in [0.1, 86400] s, got {health_period_s}"),
+        ));
+    }
+
     Ok(Config {
         file: file.to_path_buf(),
         board,
@@ -630,6 +652,8 @@ fn validate(
         retune_from_online,
         attitude,
         udp,
+        rerun,
+        health_period_s,
     })
 }
 

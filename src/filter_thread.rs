@@ -18,7 +18,10 @@ use crate::identify::{FitResult, Identifier};
 use crate::output::{EstimateRow, Output};
 use crate::process::{ProcessCounters, Processor};
 use crate::ring::{FullPolicy, RingConsumer};
+use crate::telemetry::{FilterHealth, FitTelemetry, VisualMsg, VisualProducer, VisualSample};
 use crossbeam_channel::{Sender, TrySendError};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -38,6 +41,12 @@ pub struct FilterSettings {
     pub busy_poll: bool,
     /// Set (e.g. by SIGUSR1) to restart the attitude filters; the filter thread clears it.
     pub reset_attitude: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// The viewer feed: samples decimated to `visual_period_s` of board time, and every
+    /// online fit. `None` without a Rerun sink.
+    pub visual: Option<VisualProducer>,
+    pub visual_period_s: f64,
+    /// Counters for the health line and the telemetry, published once per board second.
+    pub health: Option<Arc<FilterHealth>>,
 }
 
 /// What the filter thread reports when it ends.
@@ -108,6 +117,12 @@ fn run(
         }
     };
     let mut step_hist = StepHistogram::default();
+    // The step times of the current board second, for the health p99.
+    let mut window_hist = StepHistogram::default();
+    let mut next_visual: Vec<f64> = rings.iter().map(|_| f64::NEG_INFINITY).collect();
+    // Board and host time of each source's latest sample (a fit's time stamp).
+    let mut last_time: Vec<(f64, u64)> = rings.iter().map(|_| (0.0, 0)).collect();
+    let visual = settings.visual.as_ref();
     loop {
         let mut any = false;
         for (src, ring) in rings.iter_mut().enumerate() {
@@ -143,9 +158,15 @@ fn run(
                             settings.output_policy == FullPolicy::Wait,
                         );
                         if let Some(r) = identifiers[src].as_mut().and_then(Identifier::poll) {
-                            retunes +=
+                            let n =
                                 apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+                            retunes += n;
+                            send_fit(visual, src, &r, last_time[src], n > 0);
                         }
+                    }
+                    if let Some(h) = &settings.health {
+                        publish_health(h, &processors, &window_hist, output_drops, retunes);
+                        window_hist = StepHistogram::default();
                     }
                 }
                 if let Some(s) = step.sample {
@@ -172,7 +193,28 @@ fn run(
                         n_valid: s.n_valid() as u8,
                         gap: s.gap,
                     };
-                    step_hist.record(t0.elapsed().as_nanos() as u64);
+                    let step_ns = t0.elapsed().as_nanos() as u64;
+                    step_hist.record(step_ns);
+                    window_hist.record(step_ns);
+                    last_time[src] = (s.t_s, s.host_ns);
+                    if let Some(v) = visual {
+                        let next = &mut next_visual[src];
+                        if s.t_s + 1e-9 >= *next {
+                            v.push(VisualMsg::Sample(VisualSample {
+                                row,
+                                n_gyros: s.n_gyros as u8,
+                                valid_mask: s.valid_mask,
+                                gyro_body: s.gyro_body,
+                                mag_ut: s.mag_ut,
+                            }));
+                            let p = settings.visual_period_s;
+                            *next = if next.is_finite() && *next + p > s.t_s {
+                                *next + p
+                            } else {
+                                s.t_s + p
+                            };
+                        }
+                    }
                     send(Output::Sample(row), &mut output_drops);
                 }
                 if let Some(stats) = step.second {
@@ -188,7 +230,9 @@ fn run(
         }
         for (src, id) in identifiers.iter_mut().enumerate() {
             if let Some(r) = id.as_mut().and_then(Identifier::poll) {
-                retunes += apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+                let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+                retunes += n;
+                send_fit(visual, src, &r, last_time[src], n > 0);
             }
         }
         if !any {
@@ -204,8 +248,13 @@ fn run(
     }
     for (src, id) in identifiers.iter_mut().enumerate() {
         if let Some(r) = id.as_mut().and_then(Identifier::finish) {
-            retunes += apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+            let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+            retunes += n;
+            send_fit(visual, src, &r, last_time[src], n > 0);
         }
+    }
+    if let Some(h) = &settings.health {
+        publish_health(h, &processors, &window_hist, output_drops, retunes);
     }
     for (src, p) in processors.iter_mut().enumerate() {
         if let Some(stats) = p.finish() {
@@ -275,6 +324,55 @@ fn feed_identifier(
         _ => (s.average_mean, None),
     };
     i.push_second(s, rate, noise);
+}
+
+/// Hands a fit to the viewer feed (a copy: once per fit period).
+fn send_fit(
+    visual: Option<&VisualProducer>,
+    src: usize,
+    r: &FitResult,
+    (t_s, host_ns): (f64, u64),
+    retuned: bool,
+) {
+    if let Some(v) = visual {
+        v.push(VisualMsg::Fit(Box::new(FitTelemetry {
+            source: src as u8,
+            t_s,
+            host_ns,
+            estimate: r.estimate.clone(),
+            curves: r.curves.clone(),
+            retuned,
+        })));
+    }
+}
+
+/// Publishes the counters of every source (summed) and the step p99 of the window.
+fn publish_health(
+    h: &FilterHealth,
+    processors: &[Processor],
+    window: &StepHistogram,
+    output_drops: u64,
+    retunes: u64,
+) {
+    let mut c = ProcessCounters::default();
+    for p in processors {
+        let pc = p.counters();
+        c.samples += pc.samples;
+        c.gaps += pc.gaps;
+        c.invalid_gyro_samples += pc.invalid_gyro_samples;
+        c.clock_wraps += pc.clock_wraps;
+    }
+    h.samples.store(c.samples, Ordering::Relaxed);
+    h.gaps.store(c.gaps, Ordering::Relaxed);
+    h.invalid_gyro_samples
+        .store(c.invalid_gyro_samples, Ordering::Relaxed);
+    h.clock_wraps.store(c.clock_wraps, Ordering::Relaxed);
+    h.output_drops.store(output_drops, Ordering::Relaxed);
+    h.retunes.store(retunes, Ordering::Relaxed);
+    if window.n > 0 {
+        h.step_p99_ns
+            .store(window.quantile(0.99), Ordering::Relaxed);
+    }
 }
 
 /// Logs a fit and applies its retune; returns 1 when the estimators were retuned.

@@ -30,6 +30,8 @@ pub struct FitResult {
     /// The guarded new noise model, when a retune was due and possible.
     pub retuned: Option<ArrayNoise>,
     pub event: Option<RetuneEvent>,
+    /// Each gyro axis's Allan deviation from the accumulators the fit used (telemetry).
+    pub curves: Vec<crate::telemetry::AllanCurve>,
 }
 
 /// Online identification of one board.
@@ -70,6 +72,7 @@ impl Identifier {
                         estimate,
                         retuned,
                         event,
+                        curves: allan_curves(&job.online),
                     };
                     if rtx.send(res).is_err() {
                         break;
@@ -194,6 +197,33 @@ impl Drop for Identifier {
             let _ = w.join();
         }
     }
+}
+
+/// The auto Allan deviations of every gyro and axis (tau0 = 1 s), at the cluster sizes
+/// with at least one term.
+fn allan_curves(online: &crate::online::OnlineNoise) -> Vec<crate::telemetry::AllanCurve> {
+    let ms = online.cluster_sizes();
+    let mut out = Vec::new();
+    for gyro in 0..online.n_gyros() {
+        for axis in 0..3 {
+            let mut c = crate::telemetry::AllanCurve {
+                gyro,
+                axis,
+                taus_s: Vec::new(),
+                adev_rad_s: Vec::new(),
+            };
+            for (idx, &m) in ms.iter().enumerate() {
+                if let Some((avar, terms)) = online.avar(axis, idx, gyro, gyro) {
+                    if terms > 0 && avar.is_finite() && avar >= 0.0 {
+                        c.taus_s.push(m as f64);
+                        c.adev_rad_s.push(avar.sqrt());
+                    }
+                }
+            }
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// Logs a fit: per-gyro ARW, bias instability, RRW in datasheet units, the correlations.

@@ -26,7 +26,17 @@
 //!        |
 //!        v  bounded queue, never blocks the output thread
 //!  UDP thread "vgyro-udp": batches, destinations, reload on SIGHUP
+//!
+//!  filter thread --decimated samples, fits--+   output thread --health---+
+//!                                           v                            v
+//!        bounded viewer queue (drop oldest + count live; wait in a replay)
+//!        |
+//!        v
+//!  Rerun thread "vgyro-rerun": column sends -> spawn / connect / serve / .rrd sinks
 //! ```
+//!
+//! The output thread also writes the health line (frames/s, CRC errors, gaps, drops,
+//! step p99, output lag) every `[run] health_period_s` and hands it to the viewer feed.
 //!
 //! The reader never blocks on the filter; the filter never blocks on an output in live
 //! mode; every drop is counted. Replays lose nothing, so their output is reproducible
@@ -50,6 +60,8 @@
 //!   gyro, attitude); [`fusion`] (first level), [`attitude`] (second level).
 //! - [`allan`]: the Allan-variance engine; [`online`] its online identification and
 //!   guarded retune; [`identify`] the filter thread's side of it.
+//! - [`telemetry`]: the Rerun viewer feed (entities, blueprint, sinks) and the health
+//!   counters.
 //! - [`udp`]: the UDP output formats and sender; [`plot`]: SVG/PNG charts; [`eval`]: the
 //!   accuracy benchmark against known truth.
 //! - [`inspect`]: dump summaries.
@@ -82,5 +94,6 @@ pub mod ring;
 pub mod sim;
 pub mod sink;
 pub mod source;
+pub mod telemetry;
 pub mod udp;
 pub mod units;

@@ -58,6 +58,9 @@ enum Cmd {
         sim_unplug_for_s: f64,
         #[command(flatten)]
         udp: UdpArgs,
+        /// Also save the Rerun recording to this .rrd file (beside any `[rerun]` sinks).
+        #[arg(long, value_name = "OUT.rrd")]
+        rrd: Option<PathBuf>,
     },
     /// Generate a simulated board's byte stream (and its ground truth).
     Simulate {
@@ -129,6 +132,9 @@ enum Cmd {
         json: bool,
         #[command(flatten)]
         udp: UdpArgs,
+        /// Also save the Rerun recording to this .rrd file (beside any `[rerun]` sinks).
+        #[arg(long, value_name = "OUT.rrd")]
+        rrd: Option<PathBuf>,
     },
     /// Allan deviation analysis of a dump or a column file, with a noise-model fit.
     Allan(commands::allan::Args),
@@ -265,6 +271,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             sim_unplug_at_s,
             sim_unplug_for_s,
             udp,
+            rrd,
         } => {
             let cfg = Config::load(&config)?;
             cfg.check_runnable()?;
@@ -274,6 +281,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                     csv: output_csv,
                     log_seconds: true,
                     udp: udp.config()?,
+                    rrd,
                 },
                 capture,
                 overwrite_capture: force,
@@ -422,6 +430,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             chunk,
             json,
             udp,
+            rrd,
         } => {
             let cfg = Config::load(&config)?;
             let chunking = parse_chunk(&chunk)?;
@@ -435,6 +444,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                     csv: output_csv,
                     log_seconds: false,
                     udp: udp.config()?,
+                    rrd,
                 },
             )?;
             let wall = t0.elapsed().as_secs_f64();

@@ -38,6 +38,7 @@ pub struct RunSummary {
     pub output: SinkSummary,
     pub simulator: Option<SimSummary>,
     pub udp: Option<crate::udp::UdpSummary>,
+    pub rerun: Option<crate::telemetry::RerunSummary>,
 }
 
 /// Outputs of a run.
@@ -47,6 +48,8 @@ pub struct OutputOptions {
     pub log_seconds: bool,
     /// UDP forwarding; overrides the config's `[udp]` when set (`--udp`).
     pub udp: Option<crate::udp::UdpConfig>,
+    /// Also save the Rerun recording here (`--rrd`), beside the config's `[rerun]` sinks.
+    pub rrd: Option<PathBuf>,
 }
 
 /// Capacity of the filter -> output channel, messages.
@@ -60,15 +63,31 @@ struct Threads {
         crate::udp::UdpHandle,
         std::thread::JoinHandle<crate::udp::UdpSummary>,
     )>,
+    rerun: Option<std::thread::JoinHandle<crate::telemetry::RerunSummary>>,
 }
 
 fn start_threads(
     cfg: &Config,
-    n_sources: usize,
+    counters: &[Arc<SourceCounters>],
     policy: FullPolicy,
     outputs: &OutputOptions,
     reset_attitude: Option<Arc<AtomicBool>>,
 ) -> Result<Threads, PipelineError> {
+    let n_sources = counters.len();
+    // The viewer feed, when a Rerun sink is configured (or --rrd given). Its sinks are
+    // opened here, so a bad path or a busy port fails before any data flows.
+    let mut rr = cfg.rerun.clone().unwrap_or_default();
+    if let Some(p) = &outputs.rrd {
+        rr.save = Some(p.clone());
+    }
+    let (visual, rerun) = if rr.any_sink() {
+        let (p, c) = crate::telemetry::visual_queue(rr.queue_capacity, policy);
+        let h = crate::telemetry::spawn(&rr, c).map_err(PipelineError::Setup)?;
+        (Some(p), Some(h))
+    } else {
+        (None, None)
+    };
+    let filter_health = Arc::new(crate::telemetry::FilterHealth::default());
     let mut producers = Vec::new();
     let mut consumers = Vec::new();
     for _ in 0..n_sources {
@@ -96,6 +115,12 @@ fn start_threads(
             fusion: cfg.fusion.is_some(),
             attitude: cfg.attitude.is_some(),
             udp: udp.as_ref().map(|(h, _)| h.clone()),
+            health: Some(sink::HealthSettings {
+                sources: counters.to_vec(),
+                filter: filter_health.clone(),
+                period: Duration::from_secs_f64(cfg.health_period_s),
+                visual: visual.clone(),
+            }),
         },
     )?;
     let filter = filter_thread::spawn(
@@ -111,6 +136,9 @@ fn start_threads(
             attitude: cfg.attitude,
             busy_poll: cfg.filter_busy_poll,
             reset_attitude: reset_attitude.clone(),
+            visual,
+            visual_period_s: 1.0 / rr.visual_rate_hz,
+            health: Some(filter_health),
         },
         tx,
     )?;
@@ -122,6 +150,7 @@ fn start_threads(
         filter,
         sink,
         udp,
+        rerun,
     })
 }
 
@@ -130,12 +159,21 @@ type UdpThread = Option<(
     std::thread::JoinHandle<crate::udp::UdpSummary>,
 )>;
 
-/// Joins filter, output and UDP threads, in the order the data flows.
+type Joined = (
+    FilterSummary,
+    SinkSummary,
+    Option<crate::udp::UdpSummary>,
+    Option<crate::telemetry::RerunSummary>,
+);
+
+/// Joins filter, output, UDP and Rerun threads, in the order the data flows (the Rerun
+/// thread ends when the filter and output threads have dropped their feeds).
 fn join(
     filter: std::thread::JoinHandle<FilterSummary>,
     sink: std::thread::JoinHandle<std::io::Result<SinkSummary>>,
     udp: UdpThread,
-) -> Result<(FilterSummary, SinkSummary, Option<crate::udp::UdpSummary>), PipelineError> {
+    rerun: Option<std::thread::JoinHandle<crate::telemetry::RerunSummary>>,
+) -> Result<Joined, PipelineError> {
     let f = filter
         .join()
         .map_err(|_| PipelineError::Setup("filter thread panicked".into()))?;
@@ -152,7 +190,14 @@ fn join(
         }
         None => None,
     };
-    Ok((f, s, u))
+    let r = match rerun {
+        Some(h) => Some(
+            h.join()
+                .map_err(|_| PipelineError::Setup("Rerun thread panicked".into()))?,
+        ),
+        None => None,
+    };
+    Ok((f, s, u, r))
 }
 
 /// Replays `dump` through the whole pipeline.
@@ -166,8 +211,14 @@ pub fn replay(
     // Fail on an unreadable dump before any thread starts.
     std::fs::metadata(dump)
         .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", dump.display())))?;
-    let t = start_threads(cfg, 1, FullPolicy::Wait, outputs, None)?;
     let counters = Arc::new(SourceCounters::default());
+    let t = start_threads(
+        cfg,
+        std::slice::from_ref(&counters),
+        FullPolicy::Wait,
+        outputs,
+        None,
+    )?;
     let mut producers = t.producers;
     let Some(p) = producers.pop() else {
         return Err(PipelineError::Setup("no ring".into()));
@@ -176,7 +227,7 @@ pub fn replay(
     let stop = AtomicBool::new(false);
     let res = replay_file(dump, &mut ingest, pacing, chunking, &stop);
     drop(ingest);
-    let (filter, output, udp) = join(t.filter, t.sink, t.udp)?;
+    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.udp, t.rerun)?;
     res?;
     Ok(RunSummary {
         sources: vec![counters.snapshot()],
@@ -184,6 +235,7 @@ pub fn replay(
         output,
         simulator: None,
         udp,
+        rerun,
     })
 }
 
@@ -267,18 +319,18 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         None => None,
     };
     let reset_attitude = Arc::new(AtomicBool::new(false));
+    let counters: Vec<Arc<SourceCounters>> = ports
+        .iter()
+        .map(|_| Arc::new(SourceCounters::default()))
+        .collect();
     let t = start_threads(
         cfg,
-        ports.len(),
+        &counters,
         FullPolicy::Drop,
         &opts.outputs,
         Some(reset_attitude.clone()),
     )?;
     let udp_handle = t.udp.as_ref().map(|(h, _)| h.clone());
-    let counters: Vec<Arc<SourceCounters>> = ports
-        .iter()
-        .map(|_| Arc::new(SourceCounters::default()))
-        .collect();
 
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -337,7 +389,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
     drop(capture_tx);
     drop(udp_handle);
     stop_board.store(true, Ordering::Relaxed);
-    let (filter, output, udp) = join(t.filter, t.sink, t.udp)?;
+    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.udp, t.rerun)?;
     if let Some((tx, h)) = capture {
         drop(tx);
         let bytes = h
@@ -358,6 +410,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         output,
         simulator,
         udp,
+        rerun,
     })
 }
 

@@ -4,7 +4,8 @@
 
 use crate::output::{csv_header, write_csv_row, Output};
 use crate::process::SecondStats;
-use crossbeam_channel::Receiver;
+use crate::telemetry::{HealthTracker, VisualMsg};
+use crossbeam_channel::{Receiver, RecvTimeoutError};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::thread::JoinHandle;
@@ -23,6 +24,27 @@ pub struct SinkSettings {
     pub attitude: bool,
     /// Forward every sample over UDP (never blocks: the sender drops and counts).
     pub udp: Option<crate::udp::UdpHandle>,
+    /// The periodic health line (and its copy to the viewer feed).
+    pub health: Option<HealthSettings>,
+}
+
+/// Where the health line's counters come from, and how often it is written.
+#[derive(Clone)]
+pub struct HealthSettings {
+    pub sources: Vec<std::sync::Arc<crate::source::ingest::SourceCounters>>,
+    pub filter: std::sync::Arc<crate::telemetry::FilterHealth>,
+    /// Host time between lines.
+    pub period: std::time::Duration,
+    pub visual: Option<crate::telemetry::VisualProducer>,
+}
+
+impl std::fmt::Debug for HealthSettings {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HealthSettings")
+            .field("sources", &self.sources.len())
+            .field("period", &self.period)
+            .finish()
+    }
 }
 
 /// What the output thread saw.
@@ -74,9 +96,42 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
     let mut fused_sum = [0.0f64; 3];
     let mut fused_n = 0u32;
     let mut last_rpy = [f64::NAN; 3];
-    for msg in rx.iter() {
+    let mut health = settings.health.as_ref().map(|h| {
+        let now = std::time::Instant::now();
+        (
+            HealthTracker::new(
+                h.sources.clone(),
+                h.filter.clone(),
+                crate::frame::host_now_ns(),
+            ),
+            now + h.period,
+        )
+    });
+    loop {
+        let msg = match &health {
+            Some((_, deadline)) => match rx.recv_deadline(*deadline) {
+                Ok(m) => Some(m),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => break,
+            },
+            None => match rx.recv() {
+                Ok(m) => Some(m),
+                Err(_) => break,
+            },
+        };
+        if let (Some((tracker, deadline)), Some(h)) = (health.as_mut(), &settings.health) {
+            let now = std::time::Instant::now();
+            if now >= *deadline {
+                health_line(tracker, h);
+                *deadline = (*deadline + h.period).max(now);
+            }
+        }
+        let Some(msg) = msg else { continue };
         match msg {
             Output::Sample(r) => {
+                if let Some((tracker, _)) = health.as_mut() {
+                    tracker.record_lag(crate::frame::host_now_ns().saturating_sub(r.host_ns));
+                }
                 if r.est.fused.iter().all(|v| v.is_finite()) {
                     for (a, v) in fused_sum.iter_mut().zip(r.est.fused) {
                         *a += v;
@@ -147,6 +202,9 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
             }
         }
     }
+    if let (Some((tracker, _)), Some(h)) = (health.as_mut(), &settings.health) {
+        health_line(tracker, h);
+    }
     if let Some(w) = csv.as_mut() {
         w.flush()?;
     }
@@ -159,4 +217,14 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
         s.latency_us_p99 = lat[i] as f64 / 1e3;
     }
     Ok(s)
+}
+
+/// Closes a health period: the log line and its copy to the viewer feed.
+fn health_line(tracker: &mut HealthTracker, h: &HealthSettings) {
+    let drops = h.visual.as_ref().map_or(0, |v| v.dropped());
+    let snap = tracker.snapshot(crate::frame::host_now_ns(), drops);
+    snap.log();
+    if let Some(v) = &h.visual {
+        v.push(VisualMsg::Health(Box::new(snap)));
+    }
 }

@@ -1,7 +1,10 @@
 //! The daemon's faces to other programs, end to end: `vgyro run` on the built-in simulated
 //! board forwards its outputs over UDP to `vgyro listen` and to the Python example client;
 //! SIGHUP moves the UDP output to a new destination without restarting the filter;
-//! SIGTERM stops it within a second with the capture flushed and readable.
+//! SIGTERM stops it within a second with the capture and the `.rrd` flushed and readable.
+
+#[path = "support/rerun_tools.rs"]
+mod rerun_tools;
 
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
@@ -170,7 +173,17 @@ fn sighup_moves_the_udp_output_and_sigterm_stops_cleanly() {
     let dir = tmpdir("hup");
     let cfg = demo_config(&dir, Some(pa));
     let cap = dir.join("capture.bin");
-    let mut d = start_daemon(&cfg, &["--json", "--capture", cap.to_str().unwrap()]);
+    let rrd = dir.join("run.rrd");
+    let mut d = start_daemon(
+        &cfg,
+        &[
+            "--json",
+            "--capture",
+            cap.to_str().unwrap(),
+            "--rrd",
+            rrd.to_str().unwrap(),
+        ],
+    );
     assert!(
         recv_one(&a, Duration::from_secs(10)),
         "no datagram at the first destination"
@@ -223,4 +236,8 @@ fn sighup_moves_the_udp_output_and_sigterm_stops_cleanly() {
     );
     assert_eq!(v["crc_errors"], 0);
     assert!(v["samples"].as_u64().unwrap() > 100);
+    // The recording is closed too: every decimated sample is in a readable file.
+    assert!(summary["rerun"]["samples"].as_u64().unwrap() > 20);
+    assert!(rerun_tools::looks_like_rrd(&rrd), "{}", rrd.display());
+    rerun_tools::verify(&rrd, &dir);
 }

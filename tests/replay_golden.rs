@@ -33,6 +33,7 @@ fn replay_csv(cfg: &Config, dump: &Path, chunking: Chunking, out: &Path) -> Stri
             csv: Some(out.to_path_buf()),
             log_seconds: false,
             udp: None,
+            rrd: None,
         },
     )
     .unwrap();
@@ -203,6 +204,7 @@ fn corrupted_dumps_replay_and_lose_only_corrupted_frames() {
                     csv: Some(out.clone()),
                     log_seconds: false,
                     udp: None,
+                    rrd: None,
                 },
             )
             .unwrap();

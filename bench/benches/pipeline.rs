@@ -374,6 +374,7 @@ fn bench_replay() {
                 csv: csv.then(|| dir.join("hour.csv")),
                 log_seconds: false,
                 udp: None,
+                rrd: None,
             };
             let mut t = Vec::new();
             for _ in 0..3 {

@@ -1,0 +1,133 @@
+#!/usr/bin/env python3
+"""CPU and resident memory of the daemon over a long run, with every output on and no
+viewer connected.
+
+A simulated board (`vgyro simulate --pty`, a separate process, so its CPU is not counted)
+streams N = 3 at 200 Hz into a pseudo-terminal; `vgyro run` reads it through the serial
+path with the first level, the attitude filter and online identification, forwards every
+sample over UDP (to a socket this script drains), and feeds Rerun with three sinks at
+once: connect (to a port where no viewer listens), serve (no client ever joins) and save
+(an .rrd file). Every --every seconds the daemon's CPU time (utime + stime from
+/proc/PID/stat) and VmRSS are sampled.
+
+Prints a table (minute, CPU % of one core over the last interval, RSS MiB) and a summary:
+CPU over the whole run and over its last 10 minutes, RSS at the end and its peak.
+
+    python3 bench/soak.py [--minutes 60] [--every 60] [--bin target/release/vgyro]
+"""
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_s(pid):
+    with open(f"/proc/{pid}/stat") as f:
+        parts = f.read().rsplit(")", 1)[1].split()
+    return (int(parts[11]) + int(parts[12])) / TICK  # utime, stime (fields 14, 15)
+
+
+def rss_mib(pid):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--every", type=float, default=60.0, help="sampling period, s")
+    ap.add_argument("--bin", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"),
+                                                  "release", "vgyro"))
+    a = ap.parse_args()
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    d = tempfile.mkdtemp(prefix="vgyro-soak-")
+    link = os.path.join(d, "board")
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    udp.bind(("127.0.0.1", 0))
+    udp_port = udp.getsockname()[1]
+    nobody = socket.socket()
+    nobody.bind(("127.0.0.1", 0))
+    dead_port = nobody.getsockname()[1]
+    nobody.close()
+    serve = socket.socket()
+    serve.bind(("127.0.0.1", 0))
+    serve_port = serve.getsockname()[1]
+    serve.close()
+    demo = open(os.path.join(root, "config", "demo.toml")).read()
+    board_cfg = os.path.join(d, "board.toml")
+    open(board_cfg, "w").write(demo)
+    daemon_cfg = os.path.join(d, "daemon.toml")
+    text = demo.replace('source = "simulator"', 'source = "serial"')
+    text = text.replace("[run]", f'[[serial]]\nport = "{link}"\n\n[run]')
+    text += (f"\n[online]\nmin_stationary_s = 120\nretune_period_s = 60\n"
+             f"\n[udp]\ndestinations = [\"127.0.0.1:{udp_port}\"]\nformat = \"binary\"\n"
+             f"\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{dead_port}/proxy\"\n"
+             f"serve_port = {serve_port}\nsave = \"{os.path.join(d, 'soak.rrd')}\"\n")
+    open(daemon_cfg, "w").write(text)
+    duration = a.minutes * 60.0
+    board = subprocess.Popen([a.bin, "simulate", "--config", board_cfg, "--duration-s",
+                              str(duration + 120), "--pty", "--pty-link", link],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for _ in range(100):
+        if os.path.exists(link):
+            break
+        time.sleep(0.05)
+    log = open(os.path.join(d, "daemon.log"), "w")
+    daemon = subprocess.Popen([a.bin, "run", "--config", daemon_cfg, "--duration-s",
+                               str(duration + 30)], stdout=subprocess.DEVNULL, stderr=log)
+    received = [0]
+
+    def drain():
+        udp.settimeout(1.0)
+        while daemon.poll() is None:
+            try:
+                udp.recv(65536)
+                received[0] += 1
+            except socket.timeout:
+                pass
+
+    threading.Thread(target=drain, daemon=True).start()
+    t0 = time.monotonic()
+    c0 = cpu_s(daemon.pid)
+    rows = []
+    last_t, last_c = t0, c0
+    print("minute  cpu_%  rss_MiB  datagrams")
+    try:
+        while time.monotonic() - t0 < duration:
+            time.sleep(a.every)
+            if daemon.poll() is not None:
+                sys.exit(f"daemon exited early ({daemon.returncode}); log: {log.name}")
+            now, c = time.monotonic(), cpu_s(daemon.pid)
+            rss = rss_mib(daemon.pid)
+            pct = 100.0 * (c - last_c) / (now - last_t)
+            rows.append((now - t0, pct, rss, c))
+            print(f"{(now - t0) / 60:6.1f}  {pct:5.2f}  {rss:7.1f}  {received[0]}", flush=True)
+            last_t, last_c = now, c
+    finally:
+        daemon.send_signal(signal.SIGTERM)
+        daemon.wait(timeout=10)
+        board.send_signal(signal.SIGTERM)
+        board.wait(timeout=10)
+    total = rows[-1]
+    tail = [r for r in rows if r[0] >= total[0] - 600] or rows
+    cpu_all = 100.0 * (total[3] - c0) / total[0]
+    cpu_tail = sum(r[1] for r in tail) / len(tail)
+    print(f"summary: {total[0] / 60:.1f} min, CPU {cpu_all:.2f} % of one core "
+          f"(last 10 min {cpu_tail:.2f} %), RSS at end {total[2]:.1f} MiB, "
+          f"peak {max(r[2] for r in rows):.1f} MiB, {received[0]} datagrams; daemon "
+          f"exit {daemon.returncode}; files in {d}")
+
+
+if __name__ == "__main__":
+    main()

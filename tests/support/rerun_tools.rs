@@ -1,0 +1,63 @@
+//! The real Rerun tools, for the tests that check vgyro's recordings with them.
+//!
+//! `.ci/run` installs `rerun-sdk` (the pinned version) and sets `VGYRO_RERUN_PYTHON` (a
+//! Python with `rerun` importable) and `VGYRO_RERUN_BIN` (the viewer/CLI binary). Without
+//! them a plain `cargo test` stays self-contained: the checks that need the tools say so
+//! on stderr and the rest of each test still runs.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Python with the Rerun SDK, when configured.
+pub fn python() -> Option<String> {
+    std::env::var("VGYRO_RERUN_PYTHON")
+        .ok()
+        .filter(|s| !s.is_empty())
+}
+
+/// The `rerun` binary, when configured.
+pub fn rerun_bin() -> Option<PathBuf> {
+    std::env::var_os("VGYRO_RERUN_BIN")
+        .filter(|s| !s.is_empty())
+        .map(PathBuf::from)
+}
+
+/// A private config/data home for the viewer binary (no analytics, no writes to $HOME).
+pub fn rerun_command(bin: &Path, home: &Path) -> Command {
+    let mut c = Command::new(bin);
+    c.env("XDG_CONFIG_HOME", home.join("config"))
+        .env("XDG_DATA_HOME", home.join("data"))
+        .env("XDG_CACHE_HOME", home.join("cache"))
+        .env("RERUN_ANALYTICS", "0");
+    c
+}
+
+/// The file starts like an RRD stream (magic `RRF2`) and is not just a header.
+pub fn looks_like_rrd(p: &Path) -> bool {
+    std::fs::read(p)
+        .map(|b| b.len() > 1024 && b.starts_with(b"RRF2"))
+        .unwrap_or(false)
+}
+
+/// `rerun rrd verify FILE` passes (when the binary is configured); returns whether it ran.
+pub fn verify(p: &Path, home: &Path) -> bool {
+    let Some(bin) = rerun_bin() else {
+        eprintln!("VGYRO_RERUN_BIN not set: `rerun rrd verify` skipped");
+        return false;
+    };
+    let out = rerun_command(&bin, home)
+        .args(["rrd", "verify"])
+        .arg(p)
+        .output()
+        .expect("run rerun");
+    assert!(
+        out.status.success(),
+        "rerun rrd verify {}: {}\n{}",
+        p.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    true
+}

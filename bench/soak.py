@@ -26,13 +26,24 @@ import tempfile
 import threading
 import time
 
-TICK = os.sysconf("SC_CLK_TCK")
+
+
+def task_cpu_s(path):
+    """Time on CPU of one task, s: the scheduler's own nanosecond count (schedstat).
+    (utime/stime are sampled at the timer tick.)"""
+    with open(f"{path}/schedstat") as f:
+        return int(f.read().split()[0]) * 1e-9
 
 
 def cpu_s(pid):
-    with open(f"/proc/{pid}/stat") as f:
-        parts = f.read().rsplit(")", 1)[1].split()
-    return (int(parts[11]) + int(parts[12])) / TICK  # utime, stime (fields 14, 15)
+    """All threads of the process (threads are long-lived here)."""
+    total = 0.0
+    for t in os.listdir(f"/proc/{pid}/task"):
+        try:
+            total += task_cpu_s(f"/proc/{pid}/task/{t}")
+        except OSError:
+            pass
+    return total
 
 
 def rss_mib(pid):
@@ -47,6 +58,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--every", type=float, default=60.0, help="sampling period, s")
+    ap.add_argument("--no-rerun", action="store_true", help="without the [rerun] table")
+    ap.add_argument("--sinks", default="connect,serve,save",
+                    help="Rerun sinks, comma-separated (connect, serve, save)")
+    ap.add_argument("--threads", action="store_true", help="print CPU per thread at the end")
     ap.add_argument("--bin", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"),
                                                   "release", "vgyro"))
     a = ap.parse_args()
@@ -72,8 +87,16 @@ def main():
     text = text.replace("[run]", f'[[serial]]\nport = "{link}"\n\n[run]')
     text += (f"\n[online]\nmin_stationary_s = 120\nretune_period_s = 60\n"
              f"\n[udp]\ndestinations = [\"127.0.0.1:{udp_port}\"]\nformat = \"binary\"\n"
-             f"\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{dead_port}/proxy\"\n"
-             f"serve_port = {serve_port}\nsave = \"{os.path.join(d, 'soak.rrd')}\"\n")
+             )
+    if not a.no_rerun:
+        sinks = a.sinks.split(",")
+        text += "\n[rerun]\n"
+        if "connect" in sinks:
+            text += f"connect = \"rerun+http://127.0.0.1:{dead_port}/proxy\"\n"
+        if "serve" in sinks:
+            text += f"serve_port = {serve_port}\n"
+        if "save" in sinks:
+            text += f"save = \"{os.path.join(d, 'soak.rrd')}\"\n"
     open(daemon_cfg, "w").write(text)
     duration = a.minutes * 60.0
     board = subprocess.Popen([a.bin, "simulate", "--config", board_cfg, "--duration-s",
@@ -115,6 +138,17 @@ def main():
             print(f"{(now - t0) / 60:6.1f}  {pct:5.2f}  {rss:7.1f}  {received[0]}", flush=True)
             last_t, last_c = now, c
     finally:
+        if a.threads and daemon.poll() is None:
+            per = []
+            for t in os.listdir(f"/proc/{daemon.pid}/task"):
+                try:
+                    name = open(f"/proc/{daemon.pid}/task/{t}/comm").read().strip()
+                    per.append((task_cpu_s(f"/proc/{daemon.pid}/task/{t}"), name))
+                except OSError:
+                    pass
+            el = time.monotonic() - t0
+            print("per thread, % of one core since start:",
+                  ", ".join(f"{n} {100 * c / el:.2f}" for c, n in sorted(per, reverse=True) if c > 0))
         daemon.send_signal(signal.SIGTERM)
         daemon.wait(timeout=10)
         board.send_signal(signal.SIGTERM)

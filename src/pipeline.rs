@@ -80,6 +80,10 @@ fn start_threads(
     if let Some(p) = &outputs.rrd {
         rr.save = Some(p.clone());
     }
+    // A replay is bounded: its .rrd gets the footer. The daemon runs for months: Rerun
+    // would hold the footer's chunk manifest in memory the whole time, so it writes none
+    // (`rerun rrd optimize IN -o OUT` adds it).
+    rr.save_footer = policy == FullPolicy::Wait;
     let (visual, rerun) = if rr.any_sink() {
         let (p, c) = crate::telemetry::visual_queue(rr.queue_capacity, policy);
         let h = crate::telemetry::spawn(&rr, c).map_err(PipelineError::Setup)?;

@@ -236,8 +236,9 @@ fn sighup_moves_the_udp_output_and_sigterm_stops_cleanly() {
     );
     assert_eq!(v["crc_errors"], 0);
     assert!(v["samples"].as_u64().unwrap() > 100);
-    // The recording is closed too: every decimated sample is in a readable file.
+    // The recording is closed too: every decimated sample is in a readable file (the
+    // daemon writes no footer, see [rerun] save in config/vgyro.toml).
     assert!(summary["rerun"]["samples"].as_u64().unwrap() > 20);
     assert!(rerun_tools::looks_like_rrd(&rrd), "{}", rrd.display());
-    rerun_tools::verify(&rrd, &dir);
+    rerun_tools::verify_with(&rrd, &dir, &["--check-footers=false"]);
 }

@@ -187,3 +187,103 @@ fn an_unwritable_rrd_path_is_an_error_naming_it() {
     .to_string();
     assert!(e.contains("/nonexistent-dir/vgyro/out.rrd"), "{e}");
 }
+
+#[test]
+fn a_busy_serve_port_is_an_error_naming_it() {
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = busy.local_addr().unwrap().port();
+    let dir = tmpdir("busy");
+    let text = std::fs::read_to_string(data("static_n3.toml")).unwrap()
+        + &format!("\n[rerun]\nserve_port = {port}\n");
+    let f = dir.join("busy.toml");
+    std::fs::write(&f, text).unwrap();
+    let cfg = Config::load(&f).unwrap();
+    let e = replay(
+        &cfg,
+        &data("static_n3.bin"),
+        Pacing::Fast,
+        Chunking::Fixed(1 << 16),
+        &OutputOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("rerun.serve_port") && e.contains(&port.to_string()),
+        "{e}"
+    );
+}
+
+/// The connect sink against a real viewer process that starts after the data: the link
+/// holds the first second in its backlog, delivers it once the viewer (here `rerun
+/// --save`, which stores what it receives) is up, and goes on streaming.
+#[test]
+fn connect_sink_delivers_to_a_viewer_that_starts_late() {
+    let Some(bin) = rerun_tools::rerun_bin() else {
+        eprintln!("VGYRO_RERUN_BIN not set: the late-viewer check skipped");
+        return;
+    };
+    let dir = tmpdir("late");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let text = std::fs::read_to_string(data("static_n3.toml")).unwrap()
+        + &format!("\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{port}/proxy\"\n");
+    let f = dir.join("late.toml");
+    std::fs::write(&f, text).unwrap();
+    let received = dir.join("received.rrd");
+    // The daemon side: the 10 s dump replayed at 2x real time (5 s).
+    let vg = Command::new(env!("CARGO_BIN_EXE_vgyro"))
+        .args(["replay"])
+        .arg(data("static_n3.bin"))
+        .arg("--config")
+        .arg(&f)
+        .args(["--speed", "2", "--json"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    let mut viewer = rerun_tools::rerun_command(&bin, &dir)
+        .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
+        .arg(&received)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = vg.wait_with_output().unwrap();
+    assert!(out.status.success());
+    // Let the last chunks arrive, then stop the viewer (SIGINT flushes its file).
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let _ = Command::new("kill")
+        .args(["-INT", &viewer.id().to_string()])
+        .status();
+    let _ = viewer.wait();
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["rerun"]["samples"], 500);
+    assert_eq!(summary["rerun"]["viewer_drops"], 0, "{}", summary["rerun"]);
+    assert!(received.exists(), "the viewer stored nothing");
+    let Some(py) = rerun_tools::python() else {
+        return;
+    };
+    // Every one of the 500 decimated samples reached the viewer, the first second too.
+    let script = "import sys\nfrom rerun.experimental import RrdReader\n\
+        s = RrdReader(sys.argv[1]).stream().collect()\n\
+        n = sum(c.num_rows for c in s.stream() if c.entity_path == '/rates/average' and not c.is_static)\n\
+        df = s.reader(index='board_time', contents='/rates/average').to_pandas()\n\
+        t0 = min(t.total_seconds() for t in df['board_time'])\n\
+        print(n, t0)\n\
+        sys.exit(0 if n == 500 and t0 < 0.05 else 1)\n";
+    let chk = Command::new(py)
+        .args(["-c", script])
+        .arg(&received)
+        .output()
+        .unwrap();
+    assert!(
+        chk.status.success(),
+        "rows/first time at the viewer: {} {}",
+        String::from_utf8_lossy(&chk.stdout),
+        String::from_utf8_lossy(&chk.stderr)
+    );
+}

@@ -47,6 +47,11 @@ pub struct RerunSettings {
     pub visual_rate_hz: f64,
     pub queue_capacity: usize,
     pub backlog_bytes: u64,
+    /// Write the `.rrd` footer (the chunk manifest) at the end. Rerun keeps the manifest
+    /// in memory until then, about 3 MiB a minute at the default rates, so the daemon
+    /// (`vgyro run`, unbounded) writes none and a replay (bounded) does. Not a config key:
+    /// set by the pipeline.
+    pub save_footer: bool,
 }
 
 impl Default for RerunSettings {
@@ -58,7 +63,8 @@ impl Default for RerunSettings {
             save: None,
             visual_rate_hz: 50.0,
             queue_capacity: 1024,
-            backlog_bytes: 16 << 20,
+            backlog_bytes: 4 << 20,
+            save_footer: true,
         }
     }
 }
@@ -141,7 +147,7 @@ impl RerunConfigRaw {
                 }
                 let memory_limit_bytes = mib(
                     &key("serve_memory_limit_mib"),
-                    self.serve_memory_limit_mib.unwrap_or(64.0),
+                    self.serve_memory_limit_mib.unwrap_or(16.0),
                 )?;
                 Some(ServeSettings {
                     bind,
@@ -163,6 +169,7 @@ impl RerunConfigRaw {
             visual_rate_hz,
             queue_capacity,
             backlog_bytes,
+            save_footer: true,
         })
     }
 }
@@ -197,7 +204,7 @@ mod tests {
         let serve = s.serve.unwrap();
         assert_eq!(
             (serve.bind.as_str(), serve.port, serve.memory_limit_bytes),
-            ("127.0.0.1", 9877, 64 << 20)
+            ("127.0.0.1", 9877, 16 << 20)
         );
     }
 

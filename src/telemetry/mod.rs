@@ -12,7 +12,7 @@
 //!            count it; replay: the producer waits, so a recording is complete
 //!                                                                                |
 //!  Rerun thread "vgyro-rerun": column buffers per entity, one `send_columns` per
-//!            entity per flush (every 100 ms of host time or 512 rows) -> RecordingStream
+//!            entity per flush (every 250 ms of host time or 512 rows) -> RecordingStream
 //!            -> sinks: spawned viewer / connect (gRPC client, ViewerLink) / serve (gRPC
 //!            server with a memory limit) / save (.rrd file); several at once
 //! ```

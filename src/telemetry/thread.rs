@@ -23,14 +23,16 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Longest time rows wait in a column buffer (host time).
-pub const FLUSH_PERIOD: Duration = Duration::from_millis(100);
+/// Longest time rows wait in a column buffer (host time). Every flush costs one chunk per
+/// entity in every sink (~30 entities): 4 flushes a second keep the daemon's CPU down
+/// while the viewer lags the board by at most this.
+pub const FLUSH_PERIOD: Duration = Duration::from_millis(250);
 /// Most rows buffered per entity before a send.
 pub const FLUSH_ROWS: usize = 512;
 /// The application id every vgyro recording carries (the blueprint must match it).
 pub const APP_ID: &str = "vgyro";
-/// Sleep of the Rerun thread when its queue is empty.
-const IDLE: Duration = Duration::from_millis(5);
+/// Sleep of the Rerun thread when its queue is empty (the queue holds 20 s at 50 Hz).
+const IDLE: Duration = Duration::from_millis(20);
 
 /// What the Rerun thread did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -105,12 +107,17 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
         sinks.push(Box::new(sink));
     }
     if let Some(p) = &s.save {
-        let f = rerun::sink::FileSink::new(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let opts = rerun::sink::FileSinkOptions {
+            write_footer: s.save_footer,
+        };
+        let f = rerun::sink::FileSink::with_options(p, opts)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
         sinks.push(Box::new(f));
     }
     let rec = rerun::RecordingStreamBuilder::new(APP_ID)
         .batcher_config(ChunkBatcherConfig {
-            flush_tick: Duration::from_millis(50),
+            // Rows logged one by one (fits, statics) only: the columns bypass it.
+            flush_tick: Duration::from_millis(200),
             flush_num_bytes: 1 << 20,
             flush_num_rows: u64::MAX,
             chunk_max_rows_if_unsorted: 8192,

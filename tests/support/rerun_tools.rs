@@ -43,12 +43,19 @@ pub fn looks_like_rrd(p: &Path) -> bool {
 
 /// `rerun rrd verify FILE` passes (when the binary is configured); returns whether it ran.
 pub fn verify(p: &Path, home: &Path) -> bool {
+    verify_with(p, home, &[])
+}
+
+/// `rerun rrd verify ARGS FILE` (e.g. `--check-footers=false` for a daemon's file, which
+/// has no footer by design).
+pub fn verify_with(p: &Path, home: &Path, args: &[&str]) -> bool {
     let Some(bin) = rerun_bin() else {
         eprintln!("VGYRO_RERUN_BIN not set: `rerun rrd verify` skipped");
         return false;
     };
     let out = rerun_command(&bin, home)
         .args(["rrd", "verify"])
+        .args(args)
         .arg(p)
         .output()
         .expect("run rerun");

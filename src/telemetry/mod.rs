@@ -29,10 +29,12 @@
 //! clock) and `host_time` (the host receive time as a wall-clock timestamp).
 
 pub mod blueprint;
+mod columns;
 pub mod config;
 pub mod entities;
 pub mod health;
 pub mod link;
+mod noise_view;
 pub mod queue;
 mod thread;
 

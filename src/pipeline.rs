@@ -195,13 +195,34 @@ fn join(
         None => None,
     };
     let r = match rerun {
-        Some(h) => Some(
-            h.join()
-                .map_err(|_| PipelineError::Setup("Rerun thread panicked".into()))?,
-        ),
+        Some(h) => join_rerun(h)?,
         None => None,
     };
     Ok((f, s, u, r))
+}
+
+/// Longest the Rerun thread may take to close its sinks once its feed has ended.
+const RERUN_CLOSE: Duration = Duration::from_millis(700);
+
+/// Joins the Rerun thread, or leaves it behind after [`RERUN_CLOSE`]: a viewer that
+/// stalls mid-stream must not keep the daemon from stopping (the `.rrd` is flushed
+/// before anything that can stall).
+fn join_rerun(
+    h: std::thread::JoinHandle<crate::telemetry::RerunSummary>,
+) -> Result<Option<crate::telemetry::RerunSummary>, PipelineError> {
+    let t0 = std::time::Instant::now();
+    while !h.is_finished() {
+        if t0.elapsed() >= RERUN_CLOSE {
+            tracing::warn!(
+                "the Rerun sinks did not close in time (a stalled viewer?); left behind"
+            );
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    h.join()
+        .map(Some)
+        .map_err(|_| PipelineError::Setup("Rerun thread panicked".into()))
 }
 
 /// Replays `dump` through the whole pipeline.

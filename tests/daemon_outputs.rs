@@ -172,6 +172,17 @@ fn sighup_moves_the_udp_output_and_sigterm_stops_cleanly() {
     );
     let dir = tmpdir("hup");
     let cfg = demo_config(&dir, Some(pa));
+    // A viewer link to nobody as well: closing it must not delay the stop.
+    let nobody = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text.push_str(&format!(
+        "\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{nobody}/proxy\"\n"
+    ));
+    std::fs::write(&cfg, text).unwrap();
     let cap = dir.join("capture.bin");
     let rrd = dir.join("run.rrd");
     let mut d = start_daemon(

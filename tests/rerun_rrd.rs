@@ -213,27 +213,29 @@ fn a_busy_serve_port_is_an_error_naming_it() {
     );
 }
 
-/// The connect sink against a real viewer process that starts after the data: the link
-/// holds the first second in its backlog, delivers it once the viewer (here `rerun
-/// --save`, which stores what it receives) is up, and goes on streaming.
-#[test]
-fn connect_sink_delivers_to_a_viewer_that_starts_late() {
+/// Replays the 10 s static dump at 2x to a connect sink; a real viewer process (`rerun
+/// --save`, which stores what it receives) starts `late_ms` later. Returns the daemon's
+/// JSON summary and the viewer's file (`None` without the Rerun tools).
+fn replay_to_late_viewer(
+    name: &str,
+    late_ms: u64,
+    extra: &str,
+) -> Option<(serde_json::Value, PathBuf)> {
     let Some(bin) = rerun_tools::rerun_bin() else {
         eprintln!("VGYRO_RERUN_BIN not set: the late-viewer check skipped");
-        return;
+        return None;
     };
-    let dir = tmpdir("late");
+    let dir = tmpdir(name);
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
     let text = std::fs::read_to_string(data("static_n3.toml")).unwrap()
-        + &format!("\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{port}/proxy\"\n");
+        + &format!("\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{port}/proxy\"\n{extra}");
     let f = dir.join("late.toml");
     std::fs::write(&f, text).unwrap();
     let received = dir.join("received.rrd");
-    // The daemon side: the 10 s dump replayed at 2x real time (5 s).
     let vg = Command::new(env!("CARGO_BIN_EXE_vgyro"))
         .args(["replay"])
         .arg(data("static_n3.bin"))
@@ -244,7 +246,7 @@ fn connect_sink_delivers_to_a_viewer_that_starts_late() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1000));
+    std::thread::sleep(std::time::Duration::from_millis(late_ms));
     let mut viewer = rerun_tools::rerun_command(&bin, &dir)
         .args(["--bind", "127.0.0.1", "--port", &port.to_string(), "--save"])
         .arg(&received)
@@ -260,30 +262,75 @@ fn connect_sink_delivers_to_a_viewer_that_starts_late() {
         .args(["-INT", &viewer.id().to_string()])
         .status();
     let _ = viewer.wait();
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(summary["rerun"]["samples"], 500);
-    assert_eq!(summary["rerun"]["viewer_drops"], 0, "{}", summary["rerun"]);
     assert!(received.exists(), "the viewer stored nothing");
-    let Some(py) = rerun_tools::python() else {
-        return;
-    };
-    // Every one of the 500 decimated samples reached the viewer, the first second too.
+    Some((serde_json::from_slice(&out.stdout).unwrap(), received))
+}
+
+/// What the viewer received: rows of /rates/average, its first board time, the
+/// application ids of the recordings and blueprints, whether the static body model came,
+/// whether the blueprint has its views (not just its store info).
+fn viewer_view(received: &Path) -> Option<String> {
+    let py = rerun_tools::python()?;
     let script = "import sys\nfrom rerun.experimental import RrdReader\n\
-        s = RrdReader(sys.argv[1]).stream().collect()\n\
+        r = RrdReader(sys.argv[1])\n\
+        s = r.stream().collect()\n\
         n = sum(c.num_rows for c in s.stream() if c.entity_path == '/rates/average' and not c.is_static)\n\
         df = s.reader(index='board_time', contents='/rates/average').to_pandas()\n\
         t0 = min(t.total_seconds() for t in df['board_time'])\n\
-        print(n, t0)\n\
-        sys.exit(0 if n == 500 and t0 < 0.05 else 1)\n";
-    let chk = Command::new(py)
+        app = [x.application_id for x in r.recordings()]\n\
+        bp = [x.application_id for x in r.blueprints()]\n\
+        box = '/world/body/box' in s.schema().entity_paths()\n\
+        bpe = len(list(r.stream(store=r.blueprints()[0]).collect().schema().entity_paths())) if bp else 0\n\
+        print(n, round(t0, 3), app, bp, box, bpe > 10)\n";
+    let out = Command::new(py)
         .args(["-c", script])
-        .arg(&received)
+        .arg(received)
         .output()
         .unwrap();
     assert!(
-        chk.status.success(),
-        "rows/first time at the viewer: {} {}",
-        String::from_utf8_lossy(&chk.stdout),
-        String::from_utf8_lossy(&chk.stderr)
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
+    Some(String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// The connect sink against a viewer that starts after the data: the link holds the
+/// first second in its backlog, delivers it once the viewer is up, and goes on streaming.
+#[test]
+fn connect_sink_delivers_to_a_viewer_that_starts_late() {
+    let Some((summary, received)) = replay_to_late_viewer("late", 1000, "") else {
+        return;
+    };
+    assert_eq!(summary["rerun"]["samples"], 500);
+    assert_eq!(summary["rerun"]["viewer_drops"], 0, "{}", summary["rerun"]);
+    if let Some(v) = viewer_view(&received) {
+        // Every decimated sample, the first second too; vgyro's recording and blueprint.
+        assert_eq!(
+            v, "500 0.0 ['vgyro'] ['vgyro'] True True",
+            "what the viewer got"
+        );
+    }
+}
+
+/// A backlog too small for the wait: the oldest data is dropped and counted, and the
+/// viewer still gets a recording it can open as vgyro's: the store info, the blueprint
+/// and the static body model are never among what is dropped.
+#[test]
+fn a_full_backlog_drops_old_data_but_not_the_recording_identity() {
+    let Some((summary, received)) =
+        replay_to_late_viewer("late-small", 2500, "backlog_mib = 0.02\n")
+    else {
+        return;
+    };
+    let drops = summary["rerun"]["viewer_drops"].as_u64().unwrap();
+    assert!(drops > 0, "{}", summary["rerun"]);
+    if let Some(v) = viewer_view(&received) {
+        let parts: Vec<&str> = v.splitn(3, ' ').collect();
+        let rows: u64 = parts[0].parse().unwrap();
+        let t0: f64 = parts[1].parse().unwrap();
+        assert!(rows < 500 && rows > 200, "{v}");
+        assert!(t0 > 1.0, "the oldest data should be gone: {v}");
+        assert_eq!(parts[2], "['vgyro'] ['vgyro'] True True", "{v}");
+    }
 }

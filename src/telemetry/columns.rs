@@ -97,7 +97,8 @@ const SCALARS: [(&str, usize); 13] = [
     (ent::FRAMES_PER_S, 1),
 ];
 pub(super) const HEALTH_COUNTERS: usize = SCALARS.len();
-pub(super) const HEALTH_TIMING: usize = SCALARS.len() + 1;
+pub(super) const HEALTH_STEP: usize = SCALARS.len() + 1;
+pub(super) const HEALTH_LAG: usize = SCALARS.len() + 2;
 
 impl SourceBufs {
     pub(super) fn new(source: u8) -> Self {
@@ -110,7 +111,8 @@ impl SourceBufs {
             format!("{prefix}{}", ent::COUNTERS),
             ent::COUNTER_NAMES.len(),
         ));
-        scalars.push(Series::new(format!("{prefix}{}", ent::TIMING), 2));
+        scalars.push(Series::new(format!("{prefix}{}", ent::STEP_P99), 1));
+        scalars.push(Series::new(format!("{prefix}{}", ent::OUTPUT_LAG), 1));
         SourceBufs {
             prefix,
             scalars,
@@ -245,7 +247,8 @@ impl SourceBufs {
                 9 => vec!["accel rejected".into(), "mag rejected".into()],
                 12 => vec!["frames/s".into()],
                 HEALTH_COUNTERS => ent::COUNTER_NAMES.iter().map(|s| s.to_string()).collect(),
-                HEALTH_TIMING => vec!["filter step p99 us".into(), "output lag p99 ms".into()],
+                HEALTH_STEP => vec!["filter step p99 us".into()],
+                HEALTH_LAG => vec!["output lag p99 ms".into()],
                 _ => {
                     log_err(rec.log_static(s.path.as_str(), &xyz));
                     continue;

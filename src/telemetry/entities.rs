@@ -25,9 +25,10 @@
 //! | `/allan/g{i}` | LineStrips2D | online Allan deviation per axis: x = 2 log10(tau / s), y = -log10(ADEV / (deg/h)) (a 2D view's y points down) |
 //! | `/allan/grid` | LineStrips2D + Points2D (static) | decade grid with labels |
 //! | `/health/frames_per_s` | Scalars | frames decoded per second |
-//! | `/health/counters` | Scalars x7 | CRC errors, resyncs, gaps, ring drops, output drops, viewer drops, disconnects (cumulative) |
-//! | `/health/timing` | Scalars x2 | filter step p99 (us), output lag p99 (ms) |
-//! | `/events` | TextLog | retunes and health lines |
+//! | `/health/counters` | Scalars x8 | CRC errors, resyncs, gaps, ring drops, output drops, viewer-queue drops (messages), viewer-link drops (Rerun messages), disconnects (cumulative) |
+//! | `/health/step_p99_us` | Scalars | filter step time p99 over the last board second, us |
+//! | `/health/output_lag_ms` | Scalars | host receive -> output thread, p99 over the health period, ms (no row without samples) |
+//! | `/events` | TextLog | retunes of the estimators |
 //!
 //! Rates are in deg/s here (a person reads the viewer); the CSV and UDP outputs stay in SI.
 
@@ -66,17 +67,19 @@ pub const NOISE_TABLE: &str = "/noise/table";
 pub const ALLAN_GRID: &str = "/allan/grid";
 pub const FRAMES_PER_S: &str = "/health/frames_per_s";
 pub const COUNTERS: &str = "/health/counters";
-pub const TIMING: &str = "/health/timing";
+pub const STEP_P99: &str = "/health/step_p99_us";
+pub const OUTPUT_LAG: &str = "/health/output_lag_ms";
 pub const EVENTS: &str = "/events";
 
 /// Series names of `/health/counters`, in order.
-pub const COUNTER_NAMES: [&str; 7] = [
+pub const COUNTER_NAMES: [&str; 8] = [
     "crc_errors",
     "resyncs",
     "gaps",
     "ring_drops",
     "output_drops",
-    "viewer_drops",
+    "viewer_queue_drops",
+    "viewer_link_drops",
     "disconnects",
 ];
 

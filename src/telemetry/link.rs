@@ -7,13 +7,18 @@
 //! - connected: messages go straight through (backlog first, in order);
 //! - connecting or disconnected: messages wait in a backlog of at most `backlog_bytes`;
 //!   when it is full the *oldest* are dropped and counted ([`LinkStats::dropped`]);
-//! - disconnected: every [`RETRY`] a fresh `GrpcSink` is made; the recording's
-//!   `SetStoreInfo` and the last blueprint are sent to it first, then the backlog, and
-//!   [`LinkStats::epoch`] is bumped so the Rerun thread logs its static data again.
+//!   the stores' `SetStoreInfo`s and the blueprint are kept aside (never dropped);
+//! - an attempt that has not connected within [`CONNECT_WINDOW`] is given up, and after a
+//!   failure a fresh `GrpcSink` is made [`RETRY`] later;
+//! - on connection: the store infos and the blueprint first, then the backlog in order;
+//!   when the viewer may lack the static data (a viewer after another, or the backlog
+//!   dropped some), [`LinkStats::epoch`] is bumped so the Rerun thread logs it again.
 //!
-//! Nothing here blocks longer than Rerun's own backpressure on a connected but slow viewer.
+//! A connected but stalled viewer can still block the sender in Rerun's client (its queue
+//! of 100 messages has no time limit); a flush waits at most 250 ms, a client is always
+//! dropped on a thread of its own (Rerun's flushes on drop), and the pipeline joins the
+//! Rerun thread with a deadline, so shutdown never hangs on a viewer.
 
-use rerun::external::re_log_types::BlueprintActivationCommand;
 use rerun::external::re_uri::ProxyUri;
 use rerun::log::LogMsg;
 use rerun::sink::{GrpcSink, GrpcSinkConnectionState, LogSink, SinkFlushError};
@@ -25,6 +30,9 @@ use std::time::{Duration, Instant};
 
 /// Time between reconnection attempts after a connection failed.
 pub const RETRY: Duration = Duration::from_secs(2);
+/// An attempt that has not connected within this is given up (and retried after
+/// [`RETRY`]).
+pub const CONNECT_WINDOW: Duration = Duration::from_secs(5);
 
 /// What a link reports (shared with the Rerun thread).
 #[derive(Debug, Default)]
@@ -33,17 +41,25 @@ pub struct LinkStats {
     pub dropped: AtomicU64,
     /// Bytes held in the backlog now.
     pub backlog_bytes: AtomicU64,
-    /// Incremented on every new connection attempt after a failure.
+    /// Incremented when a viewer connects that may lack the static data (a new viewer
+    /// after another, or after the backlog dropped messages).
     pub epoch: AtomicU64,
     pub connected: AtomicBool,
 }
 
 struct State {
-    sink: GrpcSink,
-    store_infos: Vec<LogMsg>,
-    blueprint: Option<(Vec<LogMsg>, BlueprintActivationCommand)>,
+    /// `None` between two connection attempts.
+    sink: Option<GrpcSink>,
+    /// The current sink has been sent the store infos and the blueprint.
+    primed: bool,
+    /// Some sink was.
+    ever_primed: bool,
+    /// What every viewer needs and the backlog never drops, in arrival order: the
+    /// stores' `SetStoreInfo`s, the blueprint store's messages and its activation.
+    persistent: Vec<LogMsg>,
     backlog: VecDeque<(LogMsg, u64)>,
     backlog_bytes: u64,
+    /// When the last attempt was given up (the next one is [`RETRY`] later).
     failed_at: Option<Instant>,
 }
 
@@ -66,9 +82,10 @@ impl ViewerLink {
             uri: uri.clone(),
             limit: backlog_bytes,
             state: Mutex::new(State {
-                sink: GrpcSink::new(uri),
-                store_infos: Vec::new(),
-                blueprint: None,
+                sink: Some(GrpcSink::new(uri)),
+                primed: false,
+                ever_primed: false,
+                persistent: Vec::new(),
                 backlog: VecDeque::new(),
                 backlog_bytes: 0,
                 failed_at: None,
@@ -83,34 +100,55 @@ impl ViewerLink {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// Forwards the backlog when connected; reconnects when the connection failed.
+    /// Forwards the backlog when connected (after the store infos and the blueprint, which
+    /// never wait in the backlog, so that dropping old data never drops them); gives up an
+    /// attempt that has not connected within [`CONNECT_WINDOW`] (Rerun's client retries
+    /// every 100 ms for ever otherwise) and starts a new one [`RETRY`] after a failure.
+    /// Returns whether messages can go straight to the sink.
     fn service(&self, st: &mut State) -> bool {
-        match st.sink.status() {
-            GrpcSinkConnectionState::Connected => {
+        let now = Instant::now();
+        let status = st.sink.as_ref().map(GrpcSink::status);
+        match status {
+            Some(GrpcSinkConnectionState::Connected) => {
                 self.stats.connected.store(true, Ordering::Relaxed);
+                let Some(sink) = st.sink.as_ref() else {
+                    return false;
+                };
+                if !st.primed {
+                    for m in &st.persistent {
+                        sink.send(m.clone());
+                    }
+                    st.primed = true;
+                    // A new viewer, or old data (static data among it) dropped: the
+                    // Rerun thread logs its static data again.
+                    if st.ever_primed || self.stats.dropped.load(Ordering::Relaxed) > 0 {
+                        self.stats.epoch.fetch_add(1, Ordering::Relaxed);
+                    }
+                    st.ever_primed = true;
+                }
                 while let Some((m, size)) = st.backlog.pop_front() {
                     st.backlog_bytes -= size;
-                    st.sink.send(m);
+                    sink.send(m);
                 }
                 self.stats.backlog_bytes.store(0, Ordering::Relaxed);
                 true
             }
-            GrpcSinkConnectionState::Connecting { .. } => false,
-            GrpcSinkConnectionState::Disconnected(_) => {
+            Some(GrpcSinkConnectionState::Connecting { started }) => {
+                if now.duration_since(started) >= CONNECT_WINDOW {
+                    retire(st.sink.take());
+                    st.failed_at = Some(now);
+                }
+                false
+            }
+            Some(GrpcSinkConnectionState::Disconnected(_)) | None => {
                 self.stats.connected.store(false, Ordering::Relaxed);
-                let now = Instant::now();
+                retire(st.sink.take());
                 match st.failed_at {
                     None => st.failed_at = Some(now),
                     Some(t) if now.duration_since(t) >= RETRY => {
                         st.failed_at = None;
-                        st.sink = GrpcSink::new(self.uri.clone());
-                        for m in &st.store_infos {
-                            st.sink.send(m.clone());
-                        }
-                        if let Some((msgs, cmd)) = &st.blueprint {
-                            st.sink.send_blueprint(msgs.clone(), cmd.clone());
-                        }
-                        self.stats.epoch.fetch_add(1, Ordering::Relaxed);
+                        st.sink = Some(GrpcSink::new(self.uri.clone()));
+                        st.primed = false;
                     }
                     Some(_) => {}
                 }
@@ -138,44 +176,61 @@ impl ViewerLink {
     }
 }
 
+/// Messages every viewer needs: never dropped, sent first on each connection.
+fn is_persistent(msg: &LogMsg) -> bool {
+    match msg {
+        LogMsg::SetStoreInfo(_) | LogMsg::BlueprintActivationCommand(_) => true,
+        LogMsg::ArrowMsg(store, _) => store.is_blueprint(),
+    }
+}
+
+/// Drops a gRPC client off the caller's thread: Rerun's client flushes on drop and waits
+/// (in 1 s steps while still connecting, without limit on a stalled viewer).
+fn retire(sink: Option<GrpcSink>) {
+    if let Some(s) = sink {
+        let _ = std::thread::Builder::new()
+            .name("vgyro-rerun-retire".into())
+            .spawn(move || drop(s));
+    }
+}
+
+/// Longest a flush waits for a viewer.
+const FLUSH_LIMIT: Duration = Duration::from_millis(250);
+
 impl LogSink for ViewerLink {
     fn send(&self, msg: LogMsg) {
         let mut st = self.lock();
-        if let LogMsg::SetStoreInfo(_) = &msg {
-            st.store_infos.push(msg.clone());
+        let direct = self.service(&mut st);
+        if is_persistent(&msg) {
+            st.persistent.push(msg.clone());
+            // Not connected: it goes out first when a connection comes up.
+            if !direct {
+                return;
+            }
         }
-        if self.service(&mut st) {
-            st.sink.send(msg);
-        } else {
-            self.hold(&mut st, msg);
+        match (&st.sink, direct) {
+            (Some(sink), true) => sink.send(msg),
+            _ => self.hold(&mut st, msg),
         }
     }
 
     fn flush_blocking(&self, timeout: Duration) -> Result<(), SinkFlushError> {
         let mut st = self.lock();
-        if self.service(&mut st) {
-            st.sink.flush_blocking(timeout)
-        } else {
-            Err(SinkFlushError::failed(format!(
+        match (self.service(&mut st), &st.sink) {
+            (true, Some(sink)) => sink.flush_blocking(timeout.min(FLUSH_LIMIT)),
+            _ => Err(SinkFlushError::failed(format!(
                 "viewer at {} not connected; {} messages held",
                 self.uri,
                 st.backlog.len()
-            )))
+            ))),
         }
     }
+}
 
-    fn send_blueprint(&self, blueprint: Vec<LogMsg>, activation_cmd: BlueprintActivationCommand) {
-        let mut st = self.lock();
-        st.blueprint = Some((blueprint.clone(), activation_cmd.clone()));
-        if self.service(&mut st) {
-            st.sink.send_blueprint(blueprint, activation_cmd);
-        } else {
-            // Sent on connection: the blueprint store's messages, then the activation.
-            for m in blueprint {
-                self.hold(&mut st, m);
-            }
-            self.hold(&mut st, LogMsg::BlueprintActivationCommand(activation_cmd));
-        }
+impl Drop for ViewerLink {
+    fn drop(&mut self) {
+        let sink = self.lock().sink.take();
+        retire(sink);
     }
 }
 
@@ -190,9 +245,6 @@ impl LogSink for SharedLink {
     }
     fn flush_blocking(&self, timeout: Duration) -> Result<(), SinkFlushError> {
         self.0.flush_blocking(timeout)
-    }
-    fn send_blueprint(&self, blueprint: Vec<LogMsg>, activation_cmd: BlueprintActivationCommand) {
-        self.0.send_blueprint(blueprint, activation_cmd);
     }
 }
 

@@ -76,7 +76,7 @@ pub struct AllanCurve {
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitTelemetry {
     pub source: u8,
-    /// Board time of the second that completed the fit, s.
+    /// Board time of the source's latest sample when the fit came back, s.
     pub t_s: f64,
     pub host_ns: u64,
     pub estimate: Option<NoiseEstimate>,

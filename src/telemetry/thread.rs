@@ -10,7 +10,7 @@
 //! ends.
 
 use super::blueprint::blueprint;
-use super::columns::{SourceBufs, HEALTH_COUNTERS, HEALTH_TIMING};
+use super::columns::{SourceBufs, HEALTH_COUNTERS, HEALTH_LAG, HEALTH_STEP};
 use super::link::{LinkStats, SharedLink, ViewerLink};
 use super::noise_view::{log_allan_grid, log_fit};
 use super::{FitTelemetry, HealthSnapshot, RerunSettings, VisualConsumer, VisualMsg};
@@ -76,6 +76,29 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
         links.push((l, st));
         Ok(())
     };
+    // The file first: Rerun feeds and flushes the sinks in order, and only a viewer
+    // link can stall.
+    if let Some(p) = &s.save {
+        let opts = rerun::sink::FileSinkOptions {
+            write_footer: s.save_footer,
+        };
+        let f = rerun::sink::FileSink::with_options(p, opts)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
+        sinks.push(Box::new(f));
+    }
+    if let Some(sv) = &s.serve {
+        // The server binds on its own thread and only logs a failure there: check first.
+        let addr = format!("{}:{}", sv.bind, sv.port);
+        std::net::TcpListener::bind(&addr)
+            .map_err(|e| format!("rerun.serve_port: cannot serve on {addr}: {e}"))?;
+        let opts = rerun::ServerOptions {
+            memory_limit: rerun::MemoryLimit::from_bytes(sv.memory_limit_bytes),
+            ..Default::default()
+        };
+        let sink = rerun::grpc_server::GrpcServerSink::new(&sv.bind, sv.port, opts)
+            .map_err(|e| format!("rerun.serve_bind: {e}"))?;
+        sinks.push(Box::new(sink));
+    }
     if let Some(port) = s.spawn {
         let opts = rerun::SpawnOptions {
             port,
@@ -92,30 +115,9 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
     if let Some(url) = &s.connect {
         link(url, &mut sinks).map_err(|e| format!("rerun.connect: {e}"))?;
     }
-    if let Some(sv) = &s.serve {
-        // The server binds on its own thread and only logs a failure there: check first.
-        let addr = format!("{}:{}", sv.bind, sv.port);
-        std::net::TcpListener::bind(&addr)
-            .map_err(|e| format!("rerun.serve_port: cannot serve on {addr}: {e}"))?;
-        let opts = rerun::ServerOptions {
-            memory_limit: rerun::MemoryLimit::from_bytes(sv.memory_limit_bytes),
-            ..Default::default()
-        };
-        let sink = rerun::grpc_server::GrpcServerSink::new(&sv.bind, sv.port, opts)
-            .map_err(|e| format!("rerun.serve_bind: {e}"))?;
-        sinks.push(Box::new(sink));
-    }
-    if let Some(p) = &s.save {
-        let opts = rerun::sink::FileSinkOptions {
-            write_footer: s.save_footer,
-        };
-        let f = rerun::sink::FileSink::with_options(p, opts)
-            .map_err(|e| format!("{}: {e}", p.display()))?;
-        sinks.push(Box::new(f));
-    }
     let rec = rerun::RecordingStreamBuilder::new(APP_ID)
         .batcher_config(ChunkBatcherConfig {
-            // Rows logged one by one (fits, statics) only: the columns bypass it.
+            // Rows logged one by one (fits, statics); column chunks pass straight through.
             flush_tick: Duration::from_millis(200),
             flush_num_bytes: 1 << 20,
             flush_num_rows: u64::MAX,
@@ -137,8 +139,8 @@ struct State {
     sources: Vec<SourceBufs>,
     host_offset_ns: i64,
     last_t: f64,
-    /// Gyros whose noise series have names (static, logged at the first fit).
-    noise_named: usize,
+    /// Per source, gyros whose noise series have names (static, logged at a fit).
+    noise_named: Vec<usize>,
     summary: RerunSummary,
 }
 
@@ -163,7 +165,11 @@ impl State {
 
     fn fit(&mut self, f: &FitTelemetry) {
         self.set_time(f.t_s, f.host_ns);
-        log_fit(&self.rec, f, &mut self.noise_named);
+        let k = usize::from(f.source);
+        if self.noise_named.len() <= k {
+            self.noise_named.resize(k + 1, 0);
+        }
+        log_fit(&self.rec, f, &mut self.noise_named[k]);
         self.summary.fits += 1;
     }
 
@@ -181,19 +187,17 @@ impl State {
             h.gaps,
             h.ring_drops,
             h.output_drops,
-            h.visual_drops + viewer_drops,
+            h.visual_drops,
+            viewer_drops,
             h.disconnects,
         ]
         .map(|v| v as f64);
         let src = self.source(0);
         src.scalars[12].push(t, host, &[h.frames_per_s]);
         src.scalars[HEALTH_COUNTERS].push(t, host, &counters);
-        let lag = if h.output_lag_p99_ms.is_finite() {
-            h.output_lag_p99_ms
-        } else {
-            0.0
-        };
-        src.scalars[HEALTH_TIMING].push(t, host, &[h.filter_step_p99_us, lag]);
+        src.scalars[HEALTH_STEP].push(t, host, &[h.filter_step_p99_us]);
+        // No samples in the period (a pulled cable): no lag row rather than a made-up 0.
+        src.scalars[HEALTH_LAG].push(t, host, &[h.output_lag_p99_ms]);
         self.summary.health += 1;
     }
 
@@ -218,11 +222,11 @@ impl State {
             }
         }
         if reconnected {
-            tracing::info!("rerun: viewer connection retried; static data sent again");
+            tracing::info!("rerun: a viewer connected that may lack the static data; sent again");
             for s in &mut self.sources {
                 s.statics = false;
             }
-            self.noise_named = 0;
+            self.noise_named.clear();
             log_allan_grid(&self.rec);
         }
     }
@@ -242,7 +246,7 @@ fn run(rec: RecordingStream, links: Links, queue: VisualConsumer) -> RerunSummar
         sources: Vec::new(),
         host_offset_ns,
         last_t: 0.0,
-        noise_named: 0,
+        noise_named: Vec::new(),
         summary: RerunSummary::default(),
     };
     let mut last_send = Instant::now();
@@ -280,7 +284,7 @@ fn run(rec: RecordingStream, links: Links, queue: VisualConsumer) -> RerunSummar
         }
     }
     st.send_all();
-    if let Err(e) = st.rec.flush_with_timeout(Duration::from_secs(2)) {
+    if let Err(e) = st.rec.flush_with_timeout(Duration::from_millis(300)) {
         tracing::warn!(error = %e, "rerun: not everything reached the sinks");
     }
     st.summary.queue_drops = queue.dropped();

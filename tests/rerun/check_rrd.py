@@ -76,7 +76,7 @@ def main():
     expected = {"/rates/average", "/rates/olc", "/rates/kalman", "/rates/kalman_std",
                 "/sensors/accel", "/sensors/mag", "/world/body/box", "/world/body/axes",
                 "/world/body/accel", "/world/body/mag", "/health/counters",
-                "/health/frames_per_s", "/health/timing", "/allan/grid"}
+                "/health/frames_per_s", "/health/step_p99_us", "/allan/grid"}
     expected |= {f"/rates/gyro/g{i + 1}" for i in range(a.gyros)}
     if a.attitude:
         expected |= {"/rates/corrected", "/attitude/rpy", "/attitude/rpy_std",
@@ -99,16 +99,24 @@ def main():
         return [r for r in kept if finite([float(r[c]) for c in cols])]
 
     axes = ("x", "y", "z")
+    deg = math.degrees
+    deg_h = lambda v: math.degrees(v) * 3600.0  # rad/s -> deg/h
+    # entity: (CSV columns, conversion of a CSV value to the recording's unit, tolerance)
     series = {
-        "/rates/average": [f"average_{x}_rad_s" for x in axes],
-        "/rates/olc": [f"olc_{x}_rad_s" for x in axes],
-        "/rates/kalman": [f"fused_{x}_rad_s" for x in axes],
-        "/rates/kalman_std": [f"fused_{x}_std_rad_s" for x in axes],
+        "/rates/average": ([f"average_{x}_rad_s" for x in axes], deg, 1e-12),
+        "/rates/olc": ([f"olc_{x}_rad_s" for x in axes], deg, 1e-12),
+        "/rates/kalman": ([f"fused_{x}_rad_s" for x in axes], deg, 1e-12),
+        "/rates/kalman_std": ([f"fused_{x}_std_rad_s" for x in axes], deg, 1e-12),
     }
     if a.attitude:
-        series["/rates/corrected"] = [f"corrected_{x}_rad_s" for x in axes]
-        series["/attitude/rpy"] = ["roll_rad", "pitch_rad", "yaw_rad"]
-    for path, cols in series.items():
+        series["/rates/corrected"] = ([f"corrected_{x}_rad_s" for x in axes], deg, 1e-12)
+        series["/attitude/rpy"] = (["roll_rad", "pitch_rad", "yaw_rad"], deg, 1e-12)
+        series["/attitude/bias"] = ([f"bias_{x}_rad_s" for x in axes], deg_h, 1e-12)
+        series["/attitude/bias_std"] = ([f"bias_var_{x}_rad2_s2" for x in axes],
+                                        lambda v: deg_h(math.sqrt(v)), 1e-12)
+        series["/attitude/rpy_std"] = ([f"att_var_{x}_rad2" for x in axes],
+                                       lambda v: deg(math.sqrt(v)), 1e-12)
+    for path, (cols, conv, tol) in series.items():
         exp = want(cols)
         check(n_rows.get(path) == len(exp),
               f"{path}: {n_rows.get(path)} rows, expected {len(exp)}")
@@ -123,13 +131,27 @@ def main():
         for (t, v), r in zip(zip(got_t, df[col]), exp):
             worst_t = max(worst_t, abs(t - float(r["t_s"])))
             for g, c in zip(v, cols):
-                ref = math.degrees(float(r[c]))
+                ref = conv(float(r[c]))
                 worst_v = max(worst_v, abs(g - ref) / max(abs(ref), 1e-12))
         check(worst_t < 1e-6, f"{path}: board_time off by {worst_t} s")
-        check(worst_v < 1e-12, f"{path}: values off by {worst_v} relative (deg/s of the CSV)")
+        check(worst_v < tol, f"{path}: values off by {worst_v} relative (CSV converted)")
         if path == "/rates/kalman":
             check("host_time" in store.reader(index="host_time", contents=path).to_pandas().columns,
                   f"{path}: no host_time timeline")
+    if a.attitude:
+        # The attitude transform: Rerun stores [x, y, z, w] as f32; the CSV has qw..qz.
+        df = store.reader(index="board_time", contents="/world/body").to_pandas()
+        qcol = [c for c in df.columns if c.endswith(":quaternion")]
+        if check(len(qcol) == 1, f"/world/body: no quaternion column in {list(df.columns)}"):
+            df = df[df[qcol[0]].notna()]
+            exp = want(["qw", "qx", "qy", "qz"])
+            worst = 0.0
+            for cell, r in zip(df[qcol[0]], exp):
+                q = list(cell[0]) if len(cell) == 1 else list(cell)
+                ref = [float(r[k]) for k in ("qx", "qy", "qz", "qw")]
+                worst = max(worst, max(abs(x - y) for x, y in zip(q, ref)))
+            check(len(df) == len(exp) and worst < 1e-6,
+                  f"/world/body: {len(df)} quaternions (expected {len(exp)}), off by {worst}")
 
     # Every raw gyro has a row per kept sample in which it was valid (at most len(kept)).
     for i in range(a.gyros):

@@ -8,8 +8,8 @@
 //! - connecting or disconnected: messages wait in a backlog of at most `backlog_bytes`;
 //!   when it is full the *oldest* are dropped and counted ([`LinkStats::dropped`]);
 //!   the stores' `SetStoreInfo`s and the blueprint are kept aside (never dropped);
-//! - an attempt that has not connected within [`CONNECT_WINDOW`] is given up, and after a
-//!   failure a fresh `GrpcSink` is made [`RETRY`] later;
+//! - after a failed connection a fresh `GrpcSink` is made [`RETRY`] later (Rerun's own
+//!   client would never try again);
 //! - on connection: the store infos and the blueprint first, then the backlog in order;
 //!   when the viewer may lack the static data (a viewer after another, or the backlog
 //!   dropped some), [`LinkStats::epoch`] is bumped so the Rerun thread logs it again.
@@ -30,9 +30,6 @@ use std::time::{Duration, Instant};
 
 /// Time between reconnection attempts after a connection failed.
 pub const RETRY: Duration = Duration::from_secs(2);
-/// An attempt that has not connected within this is given up (and retried after
-/// [`RETRY`]).
-pub const CONNECT_WINDOW: Duration = Duration::from_secs(5);
 
 /// What a link reports (shared with the Rerun thread).
 #[derive(Debug, Default)]
@@ -101,9 +98,8 @@ impl ViewerLink {
     }
 
     /// Forwards the backlog when connected (after the store infos and the blueprint, which
-    /// never wait in the backlog, so that dropping old data never drops them); gives up an
-    /// attempt that has not connected within [`CONNECT_WINDOW`] (Rerun's client retries
-    /// every 100 ms for ever otherwise) and starts a new one [`RETRY`] after a failure.
+    /// never wait in the backlog, so that dropping old data never drops them); starts a
+    /// new client [`RETRY`] after a failure.
     /// Returns whether messages can go straight to the sink.
     fn service(&self, st: &mut State) -> bool {
         let now = Instant::now();
@@ -133,13 +129,11 @@ impl ViewerLink {
                 self.stats.backlog_bytes.store(0, Ordering::Relaxed);
                 true
             }
-            Some(GrpcSinkConnectionState::Connecting { started }) => {
-                if now.duration_since(started) >= CONNECT_WINDOW {
-                    retire(st.sink.take());
-                    st.failed_at = Some(now);
-                }
-                false
-            }
+            // Rerun's client retries every 100 ms while connecting (about 0.3 % of a core
+            // here). Giving an attempt up and starting a new client every few seconds
+            // saved that but raised the resident memory by ~15 MiB (a runtime and its
+            // threads per client, and the allocator's per-thread arenas): kept as it is.
+            Some(GrpcSinkConnectionState::Connecting { .. }) => false,
             Some(GrpcSinkConnectionState::Disconnected(_)) | None => {
                 self.stats.connected.store(false, Ordering::Relaxed);
                 retire(st.sink.take());

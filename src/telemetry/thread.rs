@@ -76,29 +76,10 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
         links.push((l, st));
         Ok(())
     };
-    // The file first: Rerun feeds and flushes the sinks in order, and only a viewer
-    // link can stall.
-    if let Some(p) = &s.save {
-        let opts = rerun::sink::FileSinkOptions {
-            write_footer: s.save_footer,
-        };
-        let f = rerun::sink::FileSink::with_options(p, opts)
-            .map_err(|e| format!("{}: {e}", p.display()))?;
-        sinks.push(Box::new(f));
-    }
-    if let Some(sv) = &s.serve {
-        // The server binds on its own thread and only logs a failure there: check first.
-        let addr = format!("{}:{}", sv.bind, sv.port);
-        std::net::TcpListener::bind(&addr)
-            .map_err(|e| format!("rerun.serve_port: cannot serve on {addr}: {e}"))?;
-        let opts = rerun::ServerOptions {
-            memory_limit: rerun::MemoryLimit::from_bytes(sv.memory_limit_bytes),
-            ..Default::default()
-        };
-        let sink = rerun::grpc_server::GrpcServerSink::new(&sv.bind, sv.port, opts)
-            .map_err(|e| format!("rerun.serve_bind: {e}"))?;
-        sinks.push(Box::new(sink));
-    }
+    // Order: links, server, file. Feeding the file first looked safer (Rerun feeds and
+    // flushes the sinks in order, and only a link can stall) but kept ~15 MiB more
+    // resident (bench/soak.py, 3 min A/B); shutdown is bounded by the join deadline
+    // in the pipeline either way.
     if let Some(port) = s.spawn {
         let opts = rerun::SpawnOptions {
             port,
@@ -114,6 +95,27 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
     }
     if let Some(url) = &s.connect {
         link(url, &mut sinks).map_err(|e| format!("rerun.connect: {e}"))?;
+    }
+    if let Some(sv) = &s.serve {
+        // The server binds on its own thread and only logs a failure there: check first.
+        let addr = format!("{}:{}", sv.bind, sv.port);
+        std::net::TcpListener::bind(&addr)
+            .map_err(|e| format!("rerun.serve_port: cannot serve on {addr}: {e}"))?;
+        let opts = rerun::ServerOptions {
+            memory_limit: rerun::MemoryLimit::from_bytes(sv.memory_limit_bytes),
+            ..Default::default()
+        };
+        let sink = rerun::grpc_server::GrpcServerSink::new(&sv.bind, sv.port, opts)
+            .map_err(|e| format!("rerun.serve_bind: {e}"))?;
+        sinks.push(Box::new(sink));
+    }
+    if let Some(p) = &s.save {
+        let opts = rerun::sink::FileSinkOptions {
+            write_footer: s.save_footer,
+        };
+        let f = rerun::sink::FileSink::with_options(p, opts)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
+        sinks.push(Box::new(f));
     }
     let rec = rerun::RecordingStreamBuilder::new(APP_ID)
         .batcher_config(ChunkBatcherConfig {

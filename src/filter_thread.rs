@@ -357,16 +357,12 @@ fn publish_health(
     let mut c = ProcessCounters::default();
     for p in processors {
         let pc = p.counters();
-        c.samples += pc.samples;
         c.gaps += pc.gaps;
         c.invalid_gyro_samples += pc.invalid_gyro_samples;
-        c.clock_wraps += pc.clock_wraps;
     }
-    h.samples.store(c.samples, Ordering::Relaxed);
     h.gaps.store(c.gaps, Ordering::Relaxed);
     h.invalid_gyro_samples
         .store(c.invalid_gyro_samples, Ordering::Relaxed);
-    h.clock_wraps.store(c.clock_wraps, Ordering::Relaxed);
     h.output_drops.store(output_drops, Ordering::Relaxed);
     h.retunes.store(retunes, Ordering::Relaxed);
     if window.n > 0 {

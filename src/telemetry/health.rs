@@ -16,10 +16,8 @@ use std::sync::Arc;
 /// and on each dropped output).
 #[derive(Debug, Default)]
 pub struct FilterHealth {
-    pub samples: AtomicU64,
     pub gaps: AtomicU64,
     pub invalid_gyro_samples: AtomicU64,
-    pub clock_wraps: AtomicU64,
     pub output_drops: AtomicU64,
     /// p99 of the filter step over the last closed board second, ns.
     pub step_p99_ns: AtomicU64,

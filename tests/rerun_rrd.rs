@@ -329,7 +329,9 @@ fn a_full_backlog_drops_old_data_but_not_the_recording_identity() {
         let parts: Vec<&str> = v.splitn(3, ' ').collect();
         let rows: u64 = parts[0].parse().unwrap();
         let t0: f64 = parts[1].parse().unwrap();
-        assert!(rows < 500 && rows > 200, "{v}");
+        // Some rows dropped, and more than a second of data reached it (how much depends
+        // on when the viewer is up and the link's next probe, at most 1 s later).
+        assert!(rows < 500 && rows > 50, "{v}");
         assert!(t0 > 1.0, "the oldest data should be gone: {v}");
         assert_eq!(parts[2], "['vgyro'] ['vgyro'] True True", "{v}");
     }

@@ -23,11 +23,17 @@ pub struct RerunConfigRaw {
     pub save: Option<PathBuf>,
     /// Samples per second sent to the viewer, Hz (by board time).
     pub visual_rate_hz: Option<f64>,
+    /// Longest time rows wait on the Rerun thread before they are sent, ms (host time).
+    pub flush_period_ms: Option<f64>,
     /// Capacity of the queue in front of the Rerun thread, messages.
     pub queue_capacity: Option<usize>,
     /// Most data a viewer link holds while its viewer is away, MiB.
     pub backlog_mib: Option<f64>,
 }
+
+/// Default of `flush_period_ms`: every flush costs one chunk per entity (~20) in every
+/// sink, so this sets most of the Rerun side's CPU (bench/soak.py).
+pub const FLUSH_PERIOD_MS_DEFAULT: u64 = 500;
 
 /// The serve sink.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,6 +51,9 @@ pub struct RerunSettings {
     pub serve: Option<ServeSettings>,
     pub save: Option<PathBuf>,
     pub visual_rate_hz: f64,
+    /// Rows are sent (one chunk per entity) at least this often; also how often the
+    /// viewer links are serviced.
+    pub flush_period: std::time::Duration,
     pub queue_capacity: usize,
     pub backlog_bytes: u64,
     /// Write the `.rrd` footer (the chunk manifest) at the end. Rerun keeps the manifest
@@ -62,6 +71,7 @@ impl Default for RerunSettings {
             serve: None,
             save: None,
             visual_rate_hz: 50.0,
+            flush_period: std::time::Duration::from_millis(FLUSH_PERIOD_MS_DEFAULT),
             queue_capacity: 1024,
             backlog_bytes: 4 << 20,
             save_footer: true,
@@ -103,6 +113,16 @@ impl RerunConfigRaw {
                 format!("must be in (0, 10000] Hz, got {visual_rate_hz}"),
             ));
         }
+        let flush_ms = self
+            .flush_period_ms
+            .unwrap_or(FLUSH_PERIOD_MS_DEFAULT as f64);
+        if !(flush_ms.is_finite() && (20.0..=10_000.0).contains(&flush_ms)) {
+            return Err(err(
+                "flush_period_ms",
+                format!("must be in [20, 10000] ms, got {flush_ms}"),
+            ));
+        }
+        let flush_period = std::time::Duration::from_secs_f64(flush_ms / 1e3);
         let queue_capacity = self.queue_capacity.unwrap_or(d.queue_capacity);
         if !(16..=1 << 20).contains(&queue_capacity) {
             return Err(err(
@@ -167,6 +187,7 @@ impl RerunConfigRaw {
             serve,
             save: self.save.clone(),
             visual_rate_hz,
+            flush_period,
             queue_capacity,
             backlog_bytes,
             save_footer: true,
@@ -213,6 +234,7 @@ mod tests {
         for (text, key) in [
             ("visual_rate_hz = 0.0", "rerun.visual_rate_hz"),
             ("queue_capacity = 1", "rerun.queue_capacity"),
+            ("flush_period_ms = 5.0", "rerun.flush_period_ms"),
             ("connect = \"http://x\"", "rerun.connect"),
             (
                 "serve_port = 9877\nserve_bind = \"nowhere\"",

@@ -8,8 +8,12 @@
 //! - connecting or disconnected: messages wait in a backlog of at most `backlog_bytes`;
 //!   when it is full the *oldest* are dropped and counted ([`LinkStats::dropped`]);
 //!   the stores' `SetStoreInfo`s and the blueprint are kept aside (never dropped);
-//! - after a failed connection a fresh `GrpcSink` is made [`RETRY`] later (Rerun's own
-//!   client would never try again);
+//! - no `GrpcSink` exists while the viewer is away: every [`RETRY`] a probe thread tries a
+//!   plain TCP connection to the viewer's port, and only when that is accepted is a
+//!   `GrpcSink` made. Rerun's client, left connecting, retries every 100 ms on a runtime
+//!   of its own (0.7 % of a core here, for nobody), and once a connection has failed it
+//!   never tries again. A client still connecting after [`GIVE_UP`] (something else on
+//!   the port) is dropped and the probing starts over;
 //! - on connection: the store infos and the blueprint first, then the backlog in order;
 //!   when the viewer may lack the static data (a viewer after another, or the backlog
 //!   dropped some), [`LinkStats::epoch`] is bumped so the Rerun thread logs it again.
@@ -28,8 +32,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// Time between reconnection attempts after a connection failed.
-pub const RETRY: Duration = Duration::from_secs(2);
+/// Time between two probes of an absent viewer.
+pub const RETRY: Duration = Duration::from_secs(1);
+/// Longest a probe's TCP connection attempt waits.
+const PROBE_TIMEOUT: Duration = Duration::from_millis(800);
+/// A gRPC client not connected after this long is given up (and the probing resumes).
+pub const GIVE_UP: Duration = Duration::from_secs(10);
 
 /// What a link reports (shared with the Rerun thread).
 #[derive(Debug, Default)]
@@ -42,11 +50,20 @@ pub struct LinkStats {
     /// after another, or after the backlog dropped messages).
     pub epoch: AtomicU64,
     pub connected: AtomicBool,
+    /// gRPC clients made (one per probe that found the port open).
+    pub clients: AtomicU64,
 }
 
+/// A probe's outcome, written by its thread.
+const PROBE_PENDING: u8 = 0;
+const PROBE_OPEN: u8 = 1;
+const PROBE_CLOSED: u8 = 2;
+
 struct State {
-    /// `None` between two connection attempts.
+    /// `None` while the viewer is away (probed, not connected to).
     sink: Option<GrpcSink>,
+    /// The probe in flight, if any.
+    probe: Option<Arc<std::sync::atomic::AtomicU8>>,
     /// The current sink has been sent the store infos and the blueprint.
     primed: bool,
     /// Some sink was.
@@ -56,7 +73,8 @@ struct State {
     persistent: Vec<LogMsg>,
     backlog: VecDeque<(LogMsg, u64)>,
     backlog_bytes: u64,
-    /// When the last attempt was given up (the next one is [`RETRY`] later).
+    /// When the last probe failed or client was given up (the next probe is [`RETRY`]
+    /// later).
     failed_at: Option<Instant>,
 }
 
@@ -79,7 +97,8 @@ impl ViewerLink {
             uri: uri.clone(),
             limit: backlog_bytes,
             state: Mutex::new(State {
-                sink: Some(GrpcSink::new(uri)),
+                sink: None,
+                probe: None,
                 primed: false,
                 ever_primed: false,
                 persistent: Vec::new(),
@@ -98,8 +117,8 @@ impl ViewerLink {
     }
 
     /// Forwards the backlog when connected (after the store infos and the blueprint, which
-    /// never wait in the backlog, so that dropping old data never drops them); starts a
-    /// new client [`RETRY`] after a failure.
+    /// never wait in the backlog, so that dropping old data never drops them); while no
+    /// client runs, probes the port every [`RETRY`] and starts one when it is open.
     /// Returns whether messages can go straight to the sink.
     fn service(&self, st: &mut State) -> bool {
         let now = Instant::now();
@@ -129,22 +148,42 @@ impl ViewerLink {
                 self.stats.backlog_bytes.store(0, Ordering::Relaxed);
                 true
             }
-            // Rerun's client retries every 100 ms while connecting (about 0.3 % of a core
-            // here). Giving an attempt up and starting a new client every few seconds
-            // saved that but raised the resident memory by ~15 MiB (a runtime and its
-            // threads per client, and the allocator's per-thread arenas): kept as it is.
-            Some(GrpcSinkConnectionState::Connecting { .. }) => false,
-            Some(GrpcSinkConnectionState::Disconnected(_)) | None => {
+            Some(GrpcSinkConnectionState::Connecting { started }) => {
+                if now.duration_since(started) >= GIVE_UP {
+                    tracing::debug!(uri = %self.uri, "rerun: viewer port open but no gRPC; probing again");
+                    retire(st.sink.take());
+                    st.failed_at = Some(now);
+                }
+                false
+            }
+            Some(GrpcSinkConnectionState::Disconnected(_)) => {
                 self.stats.connected.store(false, Ordering::Relaxed);
                 retire(st.sink.take());
-                match st.failed_at {
-                    None => st.failed_at = Some(now),
-                    Some(t) if now.duration_since(t) >= RETRY => {
-                        st.failed_at = None;
+                st.failed_at = Some(now);
+                false
+            }
+            None => {
+                self.stats.connected.store(false, Ordering::Relaxed);
+                match st.probe.as_ref().map(|p| p.load(Ordering::Acquire)) {
+                    Some(PROBE_OPEN) => {
+                        st.probe = None;
+                        self.stats.clients.fetch_add(1, Ordering::Relaxed);
                         st.sink = Some(GrpcSink::new(self.uri.clone()));
                         st.primed = false;
                     }
-                    Some(_) => {}
+                    Some(PROBE_PENDING) => {}
+                    Some(_) => {
+                        st.probe = None;
+                        st.failed_at = Some(now);
+                    }
+                    None => {
+                        if st.failed_at.is_none_or(|t| now.duration_since(t) >= RETRY) {
+                            st.probe = probe(&self.uri);
+                            if st.probe.is_none() {
+                                st.failed_at = Some(now);
+                            }
+                        }
+                    }
                 }
                 false
             }
@@ -168,6 +207,35 @@ impl ViewerLink {
             .backlog_bytes
             .store(st.backlog_bytes, Ordering::Relaxed);
     }
+}
+
+/// Starts a thread that tries a TCP connection to the viewer's port (the name resolved
+/// there too, so a slow resolver never holds up the Rerun thread).
+fn probe(uri: &ProxyUri) -> Option<Arc<std::sync::atomic::AtomicU8>> {
+    use std::net::ToSocketAddrs as _;
+    let host = uri.origin.format_host();
+    let host = host
+        .trim_start_matches('[')
+        .trim_end_matches(']')
+        .to_string();
+    let port = uri.origin.port;
+    let out = Arc::new(std::sync::atomic::AtomicU8::new(PROBE_PENDING));
+    let o = out.clone();
+    std::thread::Builder::new()
+        .name("vgyro-rerun-probe".into())
+        .spawn(move || {
+            let open = (host.as_str(), port)
+                .to_socket_addrs()
+                .is_ok_and(|mut addrs| {
+                    addrs.any(|a| std::net::TcpStream::connect_timeout(&a, PROBE_TIMEOUT).is_ok())
+                });
+            o.store(
+                if open { PROBE_OPEN } else { PROBE_CLOSED },
+                Ordering::Release,
+            );
+        })
+        .ok()?;
+    Some(out)
 }
 
 /// Messages every viewer needs: never dropped, sent first on each connection.
@@ -289,6 +357,32 @@ mod tests {
         assert!(held + one > 64 * 1024 / 2, "held {held}, one message {one}");
         assert!(stats.dropped.load(Ordering::Relaxed) > 0);
         assert!(!stats.connected.load(Ordering::Relaxed));
+    }
+
+    #[test]
+    fn no_client_until_the_port_opens() {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = l.local_addr().unwrap().port();
+        drop(l);
+        let (link, stats) =
+            ViewerLink::new(&format!("rerun+http://127.0.0.1:{port}/proxy"), 1 << 20).unwrap();
+        let polls = |until: Duration| {
+            let t = Instant::now();
+            while t.elapsed() < until {
+                link.poll();
+                if stats.clients.load(Ordering::Relaxed) > 0 {
+                    return true;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            false
+        };
+        // Nobody there: probes only, no gRPC client (and none of its runtime's retries).
+        assert!(!polls(RETRY * 2 + Duration::from_millis(500)));
+        // Something accepts on the port: the next probe makes a client.
+        let _l = std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+        assert!(polls(RETRY * 3), "no client after the port opened");
+        assert_eq!(stats.clients.load(Ordering::Relaxed), 1);
     }
 
     #[test]

@@ -12,9 +12,11 @@
 //!            count it; replay: the producer waits, so a recording is complete
 //!                                                                                |
 //!  Rerun thread "vgyro-rerun": column buffers per entity, one `send_columns` per
-//!            entity per flush (every 250 ms of host time or 512 rows) -> RecordingStream
-//!            -> sinks: spawned viewer / connect (gRPC client, ViewerLink) / serve (gRPC
-//!            server with a memory limit) / save (.rrd file); several at once
+//!            entity per flush (every `flush_period_ms`, 500 by default, of host time,
+//!            or 512 rows); between flushes it sleeps (nothing wakes it per message)
+//!            -> RecordingStream -> sinks: spawned viewer / connect (ViewerLink: probes
+//!            the port, a gRPC client only while a viewer listens) / serve (gRPC server
+//!            with a memory limit) / save (.rrd file); several at once
 //! ```
 //!
 //! The filter and UDP stay at the full board rate; only this feed is decimated. A slow or

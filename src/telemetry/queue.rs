@@ -7,7 +7,9 @@
 //! recording has every decimated sample; it gives up when the consumer is gone.
 //!
 //! The consumer sees the end of the stream when every producer has been dropped and the
-//! queue is empty.
+//! queue is empty. It sleeps in [`VisualConsumer::wait`] between its flushes; nothing
+//! wakes it per message (a wake-up per sample is what the queue saves the filter), only
+//! the last producer's drop and, in a replay, a producer that finds the queue full.
 
 use super::VisualMsg;
 use crate::ring::FullPolicy;
@@ -21,6 +23,16 @@ struct Shared {
     dropped: AtomicU64,
     producers: AtomicUsize,
     consumer_alive: AtomicBool,
+    /// The thread that last waited in [`VisualConsumer::wait`].
+    consumer: std::sync::OnceLock<std::thread::Thread>,
+}
+
+impl Shared {
+    fn wake_consumer(&self) {
+        if let Some(t) = self.consumer.get() {
+            t.unpark();
+        }
+    }
 }
 
 /// A producer's handle; clone it for another thread.
@@ -41,6 +53,7 @@ pub fn visual_queue(capacity: usize, policy: FullPolicy) -> (VisualProducer, Vis
         dropped: AtomicU64::new(0),
         producers: AtomicUsize::new(1),
         consumer_alive: AtomicBool::new(true),
+        consumer: std::sync::OnceLock::new(),
     });
     (
         VisualProducer {
@@ -72,6 +85,7 @@ impl VisualProducer {
                                 return;
                             }
                             msg = m;
+                            s.wake_consumer();
                             std::thread::sleep(Duration::from_micros(100));
                         }
                     }
@@ -107,13 +121,31 @@ impl Clone for VisualProducer {
 
 impl Drop for VisualProducer {
     fn drop(&mut self) {
-        self.shared.producers.fetch_sub(1, Ordering::AcqRel);
+        if self.shared.producers.fetch_sub(1, Ordering::AcqRel) == 1 {
+            self.shared.wake_consumer();
+        }
     }
 }
 
 impl VisualConsumer {
     pub fn pop(&self) -> Option<VisualMsg> {
         self.shared.q.pop()
+    }
+
+    /// Sleeps until `timeout` has passed, the last producer is dropped, or (replay) a
+    /// producer finds the queue full. May return early.
+    pub fn wait(&self, timeout: Duration) {
+        let me = std::thread::current();
+        let registered = self.shared.consumer.get_or_init(|| me.clone());
+        if registered.id() != me.id() {
+            // Another thread consumes now (not how the Rerun thread works): poll.
+            std::thread::sleep(timeout.min(Duration::from_millis(1)));
+            return;
+        }
+        if self.shared.producers.load(Ordering::Acquire) == 0 || self.shared.q.is_full() {
+            return;
+        }
+        std::thread::park_timeout(timeout);
     }
 
     /// Every producer is gone and nothing is left to pop.

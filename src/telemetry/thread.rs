@@ -2,7 +2,7 @@
 //! blueprint and the static data, then turns [`VisualMsg`]s into column sends.
 //!
 //! Rows are buffered per entity and sent with `send_columns` (two time columns, one
-//! component column) every [`FLUSH_PERIOD`] of host time or [`FLUSH_ROWS`] rows, whichever
+//! component column) every `[rerun] flush_period_ms` of host time or [`FLUSH_ROWS`] rows, whichever
 //! comes first, so a bulk replay costs one chunk per entity per 512 rows instead of a
 //! `log` call per value. Rows with a non-finite value (an estimator not started yet) are
 //! left out of their entity. Online fits and events are logged row by row (once per
@@ -22,16 +22,10 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-/// Longest time rows wait in a column buffer (host time). Every flush costs one chunk per
-/// entity in every sink (~30 entities): 4 flushes a second keep the daemon's CPU down
-/// while the viewer lags the board by at most this.
-pub const FLUSH_PERIOD: Duration = Duration::from_millis(250);
 /// Most rows buffered per entity before a send.
 pub const FLUSH_ROWS: usize = 512;
 /// The application id every vgyro recording carries (the blueprint must match it).
 pub const APP_ID: &str = "vgyro";
-/// Sleep of the Rerun thread when its queue is empty (the queue holds 20 s at 50 Hz).
-const IDLE: Duration = Duration::from_millis(20);
 
 /// What the Rerun thread did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -60,7 +54,10 @@ pub fn spawn(
     let (rec, links) = open(settings)?;
     std::thread::Builder::new()
         .name("vgyro-rerun".into())
-        .spawn(move || run(rec, links, queue))
+        .spawn({
+            let period = settings.flush_period;
+            move || run(rec, links, queue, period)
+        })
         .map_err(|e| format!("cannot start the Rerun thread: {e}"))
 }
 
@@ -234,7 +231,12 @@ impl State {
     }
 }
 
-fn run(rec: RecordingStream, links: Links, queue: VisualConsumer) -> RerunSummary {
+fn run(
+    rec: RecordingStream,
+    links: Links,
+    queue: VisualConsumer,
+    flush_period: Duration,
+) -> RerunSummary {
     let now_unix = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)
@@ -273,7 +275,7 @@ fn run(rec: RecordingStream, links: Links, queue: VisualConsumer) -> RerunSummar
                 last_send = Instant::now();
             }
         }
-        if last_send.elapsed() >= FLUSH_PERIOD {
+        if last_send.elapsed() >= flush_period {
             st.send_all();
             st.check_links();
             last_send = Instant::now();
@@ -282,7 +284,8 @@ fn run(rec: RecordingStream, links: Links, queue: VisualConsumer) -> RerunSummar
             if queue.is_finished() {
                 break;
             }
-            std::thread::sleep(IDLE);
+            // Until the next flush: the queue holds 20 s at 50 Hz, and its end wakes us.
+            queue.wait(flush_period.saturating_sub(last_send.elapsed()));
         }
     }
     st.send_all();

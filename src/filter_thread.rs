@@ -1,12 +1,21 @@
 //! The dedicated filter thread: a named `std::thread` that drains every source's ring,
-//! runs the front end ([`Processor`]) and the estimators at the board rate, and sends the
-//! results to the outputs through a bounded channel.
+//! runs the front end ([`Processor`]) and the estimators at the board rate, sends each
+//! sample's UDP datagram itself (non-blocking sockets: [`crate::udp::sender`]), and hands
+//! the results to the output thread through a bounded channel.
+//!
+//! Why the datagrams leave from here: every thread hand-off per sample costs a wake-up,
+//! and at 200 Hz each one was about 0.5-0.8 % of a core on the 2-core test VM
+//! (bench/soak.py, perf: the context switch). Sending from the filter thread removes the
+//! hop and its latency; a non-blocking send never waits for the network, and what can
+//! block (files, the terminal, the viewer) stays on other threads. The output thread is
+//! not woken per sample either: it is unparked for a closed board second, a channel half
+//! full, and the end, and takes everything waiting.
 //!
 //! It never waits on an output in live mode: a full output channel drops the message and
 //! counts it ([`FullPolicy::Drop`]); replay uses [`FullPolicy::Wait`] so that every row is
-//! written. When every ring is empty it parks (readers unpark it after each push, and a
-//! 20 ms timeout bounds a missed wake-up). It exits when every producer is gone and every
-//! ring is drained, which is how shutdown drains the ring.
+//! written. When every ring is empty it parks (readers unpark it after each push, and
+//! [`IDLE`], or a partial UDP batch's deadline, bounds the sleep). It exits when every
+//! producer is gone and every ring is drained, which is how shutdown drains the ring.
 //!
 //! With `[filter_thread] busy_poll` it polls instead of parking (latency of a spin, one
 //! core busy). On request it pins itself to one CPU (`sched_setaffinity`) and raises its priority to
@@ -25,8 +34,12 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+/// Longest park of the filter thread when its rings are empty (bounds a missed wake-up
+/// and how long a SIGHUP reload waits while no data comes).
+pub const IDLE: Duration = Duration::from_millis(20);
+
 /// Filter thread settings.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct FilterSettings {
     pub board: BoardConfig,
     pub output_policy: FullPolicy,
@@ -47,6 +60,12 @@ pub struct FilterSettings {
     pub visual_period_s: f64,
     /// Counters for the health line and the telemetry, published once per board second.
     pub health: Option<Arc<FilterHealth>>,
+    /// The UDP output: each sample's datagram leaves from here, right after its
+    /// estimates (non-blocking sockets; see [`crate::udp::sender`]).
+    pub udp: Option<crate::udp::UdpOutput>,
+    /// The output thread, unparked when it has work that should not wait (a closed board
+    /// second, the channel half full, the end); plain samples wait for it.
+    pub output_thread: Option<std::thread::Thread>,
 }
 
 /// What the filter thread reports when it ends.
@@ -67,6 +86,9 @@ pub struct FilterSummary {
     /// Filter step time percentiles, ns.
     pub step_ns_p50: u64,
     pub step_ns_p99: u64,
+    /// What the UDP output did (moved to [`crate::pipeline::RunSummary::udp`]).
+    #[serde(skip)]
+    pub udp: Option<crate::udp::UdpSummary>,
 }
 
 /// Spawns the filter thread over `rings` (index = source id). Give the returned thread
@@ -91,29 +113,46 @@ pub fn spawn(
 fn run(
     mut rings: Vec<RingConsumer>,
     mut processors: Vec<Processor>,
-    settings: FilterSettings,
+    mut settings: FilterSettings,
     out: Sender<Output>,
 ) -> FilterSummary {
+    let mut udp = settings.udp.take();
+    let output_thread = settings.output_thread.take();
+    let wake_output = || {
+        if let Some(t) = &output_thread {
+            t.unpark();
+        }
+    };
+    let half_full = out.capacity().map_or(usize::MAX, |c| (c / 2).max(1));
     apply_scheduling(&settings);
     let mut banks: Vec<BankState> = rings.iter().map(|_| BankState::Pending).collect();
     let mut identifiers: Vec<Option<Identifier>> = rings.iter().map(|_| None).collect();
     let mut retunes = 0u64;
     let mut output_drops = 0u64;
-    let send = |msg: Output, drops: &mut u64| match settings.output_policy {
-        FullPolicy::Wait => {
-            // The receiver is gone only when the sink failed; nothing left to do then.
-            let _ = out.send(msg);
-        }
-        FullPolicy::Drop => {
-            if let Err(TrySendError::Full(_)) = out.try_send(msg) {
-                *drops += 1;
-                if *drops == 1 || *drops % 1000 == 0 {
-                    tracing::warn!(
-                        dropped_total = *drops,
-                        "output channel full: outputs dropped"
-                    );
+    let send = |msg: Output, drops: &mut u64| {
+        let urgent = matches!(msg, Output::Second { .. });
+        match settings.output_policy {
+            FullPolicy::Wait => {
+                if out.len() >= half_full {
+                    wake_output();
+                }
+                // The receiver is gone only when the sink failed; nothing left to do then.
+                let _ = out.send(msg);
+            }
+            FullPolicy::Drop => {
+                if let Err(TrySendError::Full(_)) = out.try_send(msg) {
+                    *drops += 1;
+                    if *drops == 1 || *drops % 1000 == 0 {
+                        tracing::warn!(
+                            dropped_total = *drops,
+                            "output channel full: outputs dropped"
+                        );
+                    }
                 }
             }
+        }
+        if urgent || out.len() >= half_full {
+            wake_output();
         }
     };
     let mut step_hist = StepHistogram::default();
@@ -192,6 +231,7 @@ fn run(
                         accel: s.accel_m_s2,
                         n_valid: s.n_valid() as u8,
                         gap: s.gap,
+                        emitted_ns: 0,
                     };
                     let step_ns = t0.elapsed().as_nanos() as u64;
                     step_hist.record(step_ns);
@@ -215,6 +255,11 @@ fn run(
                             };
                         }
                     }
+                    let mut row = row;
+                    if let Some(u) = udp.as_mut() {
+                        u.send(&crate::udp::UdpSample::from_rate_row(&row));
+                    }
+                    row.emitted_ns = crate::frame::host_now_ns();
                     send(Output::Sample(row), &mut output_drops);
                 }
                 if let Some(stats) = step.second {
@@ -235,6 +280,11 @@ fn run(
                 send_fit(visual, src, &r, last_time[src], n > 0);
             }
         }
+        if let Some(u) = udp.as_mut() {
+            // A reload (SIGHUP), and a partial batch whose max_delay is over.
+            u.apply_pending();
+            u.poll(std::time::Instant::now());
+        }
         if !any {
             if rings.iter().all(|r| r.is_finished()) {
                 break;
@@ -242,7 +292,11 @@ fn run(
             if settings.busy_poll {
                 std::hint::spin_loop();
             } else {
-                std::thread::park_timeout(Duration::from_millis(20));
+                let mut sleep = IDLE;
+                if let Some(d) = udp.as_ref().and_then(|u| u.deadline()) {
+                    sleep = sleep.min(d.saturating_duration_since(std::time::Instant::now()));
+                }
+                std::thread::park_timeout(sleep);
             }
         }
     }
@@ -267,7 +321,7 @@ fn run(
             );
         }
     }
-    FilterSummary {
+    let summary = FilterSummary {
         per_source: processors.iter().map(|p| *p.counters()).collect(),
         ring_drops: rings.iter().map(|r| r.dropped()).collect(),
         output_drops,
@@ -301,7 +355,14 @@ fn run(
         retunes,
         step_ns_p50: step_hist.quantile(0.5),
         step_ns_p99: step_hist.quantile(0.99),
+        udp: udp.map(crate::udp::UdpOutput::finish),
+    };
+    // The channel closes: wake the output thread to see it.
+    drop(out);
+    if let Some(t) = &output_thread {
+        t.unpark();
     }
+    summary
 }
 
 /// Feeds one second to the source's identifier (created at its first second).

@@ -20,12 +20,12 @@
 //!        Identifier: 1 Hz means -> streaming Allan covariance; every period a copy
 //!                   goes to the "vgyro-identify" thread, whose fit comes back as a
 //!                   guarded retune of the estimators (never waited for, live)
+//!        UdpOutput: each sample's datagram, sent right here (batches, destinations,
+//!                   non-blocking sockets: never waits; SIGHUP hands it new ones)
 //!        |
-//!        v  bounded channel; full: drop + count (live) or wait (replay)
-//!  output thread "vgyro-output": replay CSV, per-second log lines, UDP sender queue
-//!        |
-//!        v  bounded queue, never blocks the output thread
-//!  UDP thread "vgyro-udp": batches, destinations, reload on SIGHUP
+//!        v  bounded channel; full: drop + count (live) or wait (replay); the output
+//!        |  thread is woken per board second or half-full channel, not per sample
+//!  output thread "vgyro-output": replay CSV, per-second log lines, health line
 //!
 //!  filter thread --decimated samples, fits--+   output thread --health---+
 //!                                           v                            v
@@ -37,6 +37,11 @@
 //!
 //! The output thread also writes the health line (frames/s, CRC errors, gaps, drops,
 //! step p99, output lag) every `[run] health_period_s` and hands it to the viewer feed.
+//!
+//! Per sample, two threads wake: the reader (its port readable) and the filter (the
+//! ring). Each further hand-off cost about 0.5-0.8 % of a core at 200 Hz on the 2-core
+//! test VM, which is why the datagrams leave from the filter thread and the output thread
+//! takes its rows in bulk.
 //!
 //! The reader never blocks on the filter; the filter never blocks on an output in live
 //! mode; every drop is counted. Replays lose nothing, so their output is reproducible

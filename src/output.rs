@@ -25,6 +25,9 @@ pub struct EstimateRow {
     pub accel: [f64; 3],
     pub n_valid: u8,
     pub gap: bool,
+    /// Host time when the filter thread was done with this sample (its UDP datagram,
+    /// if any, sent), ns on the clock of `host_ns`.
+    pub emitted_ns: u64,
 }
 
 /// A message from the filter thread to the outputs.

@@ -59,10 +59,8 @@ struct Threads {
     producers: Vec<RingProducer>,
     filter: std::thread::JoinHandle<FilterSummary>,
     sink: std::thread::JoinHandle<std::io::Result<SinkSummary>>,
-    udp: Option<(
-        crate::udp::UdpHandle,
-        std::thread::JoinHandle<crate::udp::UdpSummary>,
-    )>,
+    /// The reload handle of the filter thread's UDP output.
+    udp: Option<crate::udp::UdpControl>,
     rerun: Option<std::thread::JoinHandle<crate::telemetry::RerunSummary>>,
 }
 
@@ -103,12 +101,17 @@ fn start_threads(
     // The live daemon always has a sender (with no destination when none is configured),
     // so that a reload can add one; a replay only when asked.
     let udp_cfg = outputs.udp.clone().or(cfg.udp.clone());
-    let udp = match (udp_cfg, policy) {
-        (Some(u), _) => Some(crate::udp::spawn_sender(u)?),
-        (None, FullPolicy::Drop) => Some(crate::udp::spawn_sender(
-            crate::udp::UdpConfig::with_destinations(Vec::new()),
-        )?),
-        (None, FullPolicy::Wait) => None,
+    let (udp, udp_control) = match (udp_cfg, policy) {
+        (Some(u), _) => {
+            let (o, c) = crate::udp::udp_output(u);
+            (Some(o), Some(c))
+        }
+        (None, FullPolicy::Drop) => {
+            let (o, c) =
+                crate::udp::udp_output(crate::udp::UdpConfig::with_destinations(Vec::new()));
+            (Some(o), Some(c))
+        }
+        (None, FullPolicy::Wait) => (None, None),
     };
     let sink = sink::spawn(
         rx,
@@ -118,7 +121,6 @@ fn start_threads(
             report_every: (cfg.report_period_s.round() as u64).max(1),
             fusion: cfg.fusion.is_some(),
             attitude: cfg.attitude.is_some(),
-            udp: udp.as_ref().map(|(h, _)| h.clone()),
             health: Some(sink::HealthSettings {
                 sources: counters.to_vec(),
                 filter: filter_health.clone(),
@@ -143,6 +145,8 @@ fn start_threads(
             visual,
             visual_period_s: 1.0 / rr.visual_rate_hz,
             health: Some(filter_health),
+            udp,
+            output_thread: Some(sink.thread().clone()),
         },
         tx,
     )?;
@@ -153,15 +157,10 @@ fn start_threads(
         producers,
         filter,
         sink,
-        udp,
+        udp: udp_control,
         rerun,
     })
 }
-
-type UdpThread = Option<(
-    crate::udp::UdpHandle,
-    std::thread::JoinHandle<crate::udp::UdpSummary>,
-)>;
 
 type Joined = (
     FilterSummary,
@@ -170,30 +169,20 @@ type Joined = (
     Option<crate::telemetry::RerunSummary>,
 );
 
-/// Joins filter, output, UDP and Rerun threads, in the order the data flows (the Rerun
+/// Joins filter, output and Rerun threads, in the order the data flows (the Rerun
 /// thread ends when the filter and output threads have dropped their feeds).
 fn join(
     filter: std::thread::JoinHandle<FilterSummary>,
     sink: std::thread::JoinHandle<std::io::Result<SinkSummary>>,
-    udp: UdpThread,
     rerun: Option<std::thread::JoinHandle<crate::telemetry::RerunSummary>>,
 ) -> Result<Joined, PipelineError> {
-    let f = filter
+    let mut f = filter
         .join()
         .map_err(|_| PipelineError::Setup("filter thread panicked".into()))?;
     let s = sink
         .join()
         .map_err(|_| PipelineError::Setup("output thread panicked".into()))??;
-    let u = match udp {
-        Some((handle, h)) => {
-            drop(handle);
-            Some(
-                h.join()
-                    .map_err(|_| PipelineError::Setup("UDP thread panicked".into()))?,
-            )
-        }
-        None => None,
-    };
+    let u = f.udp.take();
     let r = match rerun {
         Some(h) => join_rerun(h)?,
         None => None,
@@ -252,7 +241,7 @@ pub fn replay(
     let stop = AtomicBool::new(false);
     let res = replay_file(dump, &mut ingest, pacing, chunking, &stop);
     drop(ingest);
-    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.udp, t.rerun)?;
+    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.rerun)?;
     res?;
     Ok(RunSummary {
         sources: vec![counters.snapshot()],
@@ -355,7 +344,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         &opts.outputs,
         Some(reset_attitude.clone()),
     )?;
-    let udp_handle = t.udp.as_ref().map(|(h, _)| h.clone());
+    let udp_handle = t.udp.clone();
 
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -408,13 +397,12 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
             let _ = t.await;
         }
     });
-    // Dropping the runtime ends the signal tasks, and with them their handles to the UDP
-    // sender, which stops when the last handle is gone.
+    // Dropping the runtime ends the signal tasks.
     drop(rt);
     drop(capture_tx);
     drop(udp_handle);
     stop_board.store(true, Ordering::Relaxed);
-    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.udp, t.rerun)?;
+    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.rerun)?;
     if let Some((tx, h)) = capture {
         drop(tx);
         let bytes = h
@@ -442,7 +430,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
 /// SIGHUP: re-reads the config file and hands its `[udp]` table to the sender (no table:
 /// no destinations). A file that does not load is logged and the old outputs stay.
 /// Destinations given on the command line (`--udp`) are kept as they are.
-fn reload_outputs(handle: &crate::udp::UdpHandle, file: &Path, pinned: bool) {
+fn reload_outputs(handle: &crate::udp::UdpControl, file: &Path, pinned: bool) {
     if pinned {
         tracing::info!("SIGHUP: UDP destinations come from --udp; nothing to reload");
         return;

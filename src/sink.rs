@@ -1,17 +1,24 @@
 //! The output thread: takes the filter thread's [`Output`]s from a bounded channel and
-//! writes them where they go (the replay CSV, the per-second log lines), so that no file
-//! or terminal write ever happens on the filter thread.
+//! writes them where they go (the replay CSV, the per-second log lines, the health line),
+//! so that no file or terminal write ever happens on the filter thread.
+//!
+//! Nothing here is urgent (the UDP datagrams leave from the filter thread itself), so the
+//! thread is not woken per sample: it sleeps until the filter thread unparks it (a board
+//! second closed, the channel half full, the end of the stream), the next health line is
+//! due, or [`IDLE_MAX`] has passed, and then takes everything waiting. A wake-up per
+//! sample cost about 0.8 % of a core at 200 Hz here (bench/soak.py).
 
 use crate::output::{csv_header, write_csv_row, Output};
 use crate::process::SecondStats;
 use crate::telemetry::{HealthTracker, VisualMsg};
-use crossbeam_channel::{Receiver, RecvTimeoutError};
+use crossbeam_channel::{Receiver, TryRecvError};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 /// Output thread settings.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct SinkSettings {
     /// Write one row per sample here.
     pub csv: Option<PathBuf>,
@@ -22,8 +29,6 @@ pub struct SinkSettings {
     pub fusion: bool,
     /// The filter runs the attitude filter (adds its CSV columns).
     pub attitude: bool,
-    /// Forward every sample over UDP (never blocks: the sender drops and counts).
-    pub udp: Option<crate::udp::UdpHandle>,
     /// The periodic health line (and its copy to the viewer feed).
     pub health: Option<HealthSettings>,
 }
@@ -57,9 +62,13 @@ pub struct SinkSummary {
     pub last_second: Option<SecondStats>,
     /// Mean of the plain average over the whole run, rad/s.
     pub average_mean: [f64; 3],
-    /// Latency from host receive to the output thread, p99, microseconds.
+    /// Latency from host receive to the sample leaving the filter thread (its UDP
+    /// datagram sent), p99, microseconds.
     pub latency_us_p99: f64,
 }
+
+/// Longest sleep of the output thread without a wake-up from the filter.
+pub const IDLE_MAX: Duration = Duration::from_millis(200);
 
 /// Most latency samples kept for the run summary's p99.
 const LATENCY_SAMPLES: usize = 1 << 16;
@@ -108,19 +117,19 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
         )
     });
     loop {
-        let msg = match &health {
-            Some((_, deadline)) => match rx.recv_deadline(*deadline) {
-                Ok(m) => Some(m),
-                Err(RecvTimeoutError::Timeout) => None,
-                Err(RecvTimeoutError::Disconnected) => break,
-            },
-            None => match rx.recv() {
-                Ok(m) => Some(m),
-                Err(_) => break,
-            },
+        let msg = match rx.try_recv() {
+            Ok(m) => Some(m),
+            Err(TryRecvError::Disconnected) => break,
+            Err(TryRecvError::Empty) => {
+                let until = health.as_ref().map_or(IDLE_MAX, |(_, d)| {
+                    d.saturating_duration_since(Instant::now()).min(IDLE_MAX)
+                });
+                std::thread::park_timeout(until);
+                None
+            }
         };
         if let (Some((tracker, deadline)), Some(h)) = (health.as_mut(), &settings.health) {
-            let now = std::time::Instant::now();
+            let now = Instant::now();
             if now >= *deadline {
                 health_line(tracker, h);
                 *deadline = (*deadline + h.period).max(now);
@@ -130,7 +139,7 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
         match msg {
             Output::Sample(r) => {
                 if let Some((tracker, _)) = health.as_mut() {
-                    tracker.record_lag(crate::frame::host_now_ns().saturating_sub(r.host_ns));
+                    tracker.record_lag(r.emitted_ns.saturating_sub(r.host_ns));
                 }
                 if r.est.fused.iter().all(|v| v.is_finite()) {
                     for (a, v) in fused_sum.iter_mut().zip(r.est.fused) {
@@ -149,8 +158,7 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
                     n_avg += 1;
                 }
                 if s.rows % 64 == 0 {
-                    let now = crate::frame::host_now_ns();
-                    let v = now.saturating_sub(r.host_ns);
+                    let v = r.emitted_ns.saturating_sub(r.host_ns);
                     if lat.len() < LATENCY_SAMPLES {
                         lat.push(v);
                     } else {
@@ -160,9 +168,6 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
                 }
                 if let Some(w) = csv.as_mut() {
                     write_csv_row(w, &r, settings.fusion, settings.attitude)?;
-                }
-                if let Some(u) = &settings.udp {
-                    u.send(&crate::udp::UdpSample::from_rate_row(&r));
                 }
             }
             Output::Second { source, stats } => {

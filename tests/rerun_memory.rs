@@ -34,6 +34,7 @@ fn sample(i: usize) -> VisualSample {
             accel: [0.0, 0.0, 9.81],
             n_valid: 8,
             gap: false,
+            emitted_ns: (t * 1e9) as u64,
         },
         n_gyros: 8,
         valid_mask: 0xff,

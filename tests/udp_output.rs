@@ -1,6 +1,7 @@
 //! UDP output: the binary format byte for byte (offsets from `protocol/SPEC.md`, values
-//! computed by hand), the JSON form as PlotJuggler and ROS read it, the sender on loopback
-//! (two destinations, batching, reload, send errors counted and logged once per burst),
+//! computed by hand), the JSON form as PlotJuggler and ROS read it, the UDP output on
+//! loopback (two destinations, batching, reload, send errors counted and logged once per
+//! burst; inside the filter thread: tests/filter_outputs.rs),
 //! `vgyro listen` and the Python example decoding real datagrams, and the systemd unit.
 
 use std::io::{BufRead, BufReader};
@@ -11,9 +12,7 @@ use vgyro::udp::format::{
     decode_binary, decode_json, encode_binary, encode_json, DecodeError, JsonSample, HEADER_LEN,
     SAMPLE_LEN,
 };
-use vgyro::udp::{
-    spawn_sender, Destination, Status, UdpConfig, UdpConfigRaw, UdpFormat, UdpSample,
-};
+use vgyro::udp::{udp_output, Destination, Status, UdpConfig, UdpConfigRaw, UdpFormat, UdpSample};
 
 /// A sample with the rate level present and the attitude level absent; `k` varies it.
 fn rate_sample(k: u64) -> UdpSample {
@@ -205,14 +204,6 @@ fn quiet(s: &UdpSocket) -> bool {
     r
 }
 
-fn wait_for(mut f: impl FnMut() -> bool) {
-    let t = Instant::now();
-    while !f() {
-        assert!(t.elapsed() < Duration::from_secs(5), "timed out");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
 #[test]
 fn two_destinations_both_receive_in_batches() {
     let (r4, a4) = receiver(false);
@@ -220,22 +211,31 @@ fn two_destinations_both_receive_in_batches() {
     let mut cfg = UdpConfig::with_destinations(vec![Destination::new(a4), Destination::new(a6)]);
     cfg.samples_per_datagram = 3;
     cfg.max_delay = Duration::from_millis(30);
-    let (h, j) = spawn_sender(cfg).unwrap();
+    let (mut u, _c) = udp_output(cfg);
+    assert_eq!(u.deadline(), None, "nothing waiting");
+    let t0 = Instant::now();
     for k in 0..7 {
-        assert!(h.send(&rate_sample(k)));
+        u.send(&rate_sample(k));
     }
+    // Two full batches left; the seventh sample waits for max_delay.
+    let due = u.deadline().expect("a partial batch waits");
+    assert!(due > t0 && due <= Instant::now() + Duration::from_millis(30));
+    u.poll(due - Duration::from_millis(1));
     for r in [&r4, &r6] {
-        let mut seen = Vec::new();
-        for want_seq in 0..3u32 {
-            let (hd, s) = decode_binary(&recv(r).expect("datagram")).unwrap();
+        for want_seq in 0..2u32 {
+            let (hd, _) = decode_binary(&recv(r).expect("datagram")).unwrap();
             assert_eq!(hd.seq, want_seq);
-            seen.extend(s.iter().map(|s| s.t_board_us));
         }
-        let want: Vec<u64> = (0..7).map(|k| rate_sample(k).t_board_us).collect();
-        assert_eq!(seen, want, "3 + 3 + 1 (the last after max_delay)");
+        assert!(quiet(r), "the partial batch waits until its deadline");
     }
-    drop(h);
-    let s = j.join().unwrap();
+    u.poll(due);
+    assert_eq!(u.deadline(), None);
+    for r in [&r4, &r6] {
+        let (hd, s) = decode_binary(&recv(r).expect("datagram")).unwrap();
+        assert_eq!(hd.seq, 2);
+        assert_eq!(s[0].t_board_us, rate_sample(6).t_board_us);
+    }
+    let s = u.finish();
     assert_eq!(
         (s.totals.samples, s.totals.datagrams, s.totals.send_errors),
         (7, 6, 0)
@@ -246,30 +246,31 @@ fn two_destinations_both_receive_in_batches() {
 fn reconfigure_adds_and_removes_destinations() {
     let (ra, aa) = receiver(false);
     let (rb, ab) = receiver(false);
-    let (h, j) = spawn_sender(UdpConfig::with_destinations(vec![Destination::new(aa)])).unwrap();
-    h.send(&rate_sample(0));
+    let (mut u, c) = udp_output(UdpConfig::with_destinations(vec![Destination::new(aa)]));
+    u.send(&rate_sample(0));
     assert!(recv(&ra).is_some());
     let raw: UdpConfigRaw = toml::from_str(&format!(
         "destinations = [\"{ab}\"]\nformat = \"json\"\njson_batch = true"
     ))
     .unwrap();
-    h.reconfigure(raw.validate("udp").unwrap());
-    wait_for(|| h.counters().reconfigures == 1);
-    h.send(&rate_sample(1));
+    c.reconfigure(raw.validate("udp").unwrap());
+    u.apply_pending();
+    assert_eq!(c.counters().reconfigures, 1);
+    u.send(&rate_sample(1));
     let v: serde_json::Value = serde_json::from_slice(&recv(&rb).unwrap()).unwrap();
     assert_eq!(v[0]["seq"], 65_531, "JSON batch to the added destination");
     assert!(quiet(&ra), "the removed destination gets nothing");
     let mut both = UdpConfig::with_destinations(vec![Destination::new(aa), Destination::new(ab)]);
     both.format = UdpFormat::Binary;
-    h.reconfigure(both);
-    wait_for(|| h.counters().reconfigures == 2);
-    h.send(&rate_sample(2));
+    c.reconfigure(both);
+    u.apply_pending();
+    assert_eq!(c.counters().reconfigures, 2);
+    u.send(&rate_sample(2));
     for r in [&ra, &rb] {
         let (_, s) = decode_binary(&recv(r).unwrap()).unwrap();
         assert_eq!(s[0].t_board_us, rate_sample(2).t_board_us);
     }
-    drop(h);
-    let s = j.join().unwrap();
+    let s = u.finish();
     let per: Vec<(String, u64)> = s
         .destinations
         .iter()
@@ -296,15 +297,14 @@ fn send_errors_are_counted_and_logged_once_per_burst() {
     };
     let (good, ag) = receiver(false);
     let bad_if: SocketAddr = "[fe80::1%99999]:9870".parse().unwrap();
-    let (h, j) = spawn_sender(UdpConfig::with_destinations(vec![
+    let (mut u, _c) = udp_output(UdpConfig::with_destinations(vec![
         Destination::new(closed),
         Destination::new(bad_if),
         Destination::new(ag),
-    ]))
-    .unwrap();
+    ]));
     let n = 50;
     for k in 0..n {
-        h.send(&rate_sample(k));
+        u.send(&rate_sample(k));
         // Give the ICMP reply time to arrive before the next send.
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -314,8 +314,7 @@ fn send_errors_are_counted_and_logged_once_per_burst() {
             "the healthy destination gets everything"
         );
     }
-    drop(h);
-    let s = j.join().unwrap();
+    let s = u.finish();
     let d = &s.destinations;
     eprintln!("per destination: {d:?}");
     assert!(d[0].errors >= n / 3, "ECONNREFUSED counted: {:?}", d[0]);
@@ -325,28 +324,6 @@ fn send_errors_are_counted_and_logged_once_per_burst() {
     assert_eq!((d[2].errors, d[2].datagrams), (0, n));
     assert_eq!(s.totals.error_logs, 2);
     assert_eq!(s.totals.send_errors, d[0].errors + n);
-}
-
-#[test]
-fn send_never_blocks_and_counts_drops() {
-    let (_r, a) = receiver(false);
-    let mut cfg = UdpConfig::with_destinations(vec![Destination::new(a)]);
-    cfg.queue_samples = 1;
-    let (h, j) = spawn_sender(cfg).unwrap();
-    let n = 5_000u64;
-    let t = Instant::now();
-    let accepted = (0..n).filter(|k| h.send(&rate_sample(*k))).count() as u64;
-    let took = t.elapsed();
-    let c = h.counters();
-    eprintln!(
-        "{n} sends in {took:?}: {} accepted, {} dropped",
-        c.samples, c.dropped
-    );
-    assert_eq!((c.samples, c.dropped), (accepted, n - accepted));
-    assert!(took < Duration::from_secs(1), "{took:?} for {n} sends");
-    drop(h);
-    let s = j.join().unwrap();
-    assert_eq!(s.totals.datagrams, accepted);
 }
 
 fn bin_path() -> &'static str {
@@ -427,15 +404,14 @@ fn python_example_decodes_a_binary_datagram() {
         .unwrap();
     let mut err = BufReader::new(child.stderr.take().unwrap());
     let to = listening_addr(&mut err);
-    // Through the real sender, batched two to a datagram.
+    // Through the real UDP output, batched two to a datagram.
     let mut cfg = UdpConfig::with_destinations(vec![Destination::new(to)]);
     cfg.samples_per_datagram = 2;
-    let (h, j) = spawn_sender(cfg).unwrap();
-    h.send(&rate_sample(1));
-    h.send(&full_sample());
+    let (mut u, _c) = udp_output(cfg);
+    u.send(&rate_sample(1));
+    u.send(&full_sample());
     let out = child.wait_with_output().unwrap();
-    drop(h);
-    j.join().unwrap();
+    u.finish();
     assert!(
         out.status.success(),
         "{}",

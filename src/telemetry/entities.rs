@@ -27,7 +27,7 @@
 //! | `/health/frames_per_s` | Scalars | frames decoded per second |
 //! | `/health/counters` | Scalars x8 | CRC errors, resyncs, gaps, ring drops, output drops, viewer-queue drops (messages), viewer-link drops (Rerun messages), disconnects (cumulative) |
 //! | `/health/step_p99_us` | Scalars | filter step time p99 over the last board second, us |
-//! | `/health/output_lag_ms` | Scalars | host receive -> output thread, p99 over the health period, ms (no row without samples) |
+//! | `/health/output_lag_ms` | Scalars | host receive -> the sample's outputs sent (UDP datagram out of the filter thread), p99 over the health period, ms (no row without samples) |
 //! | `/events` | TextLog | retunes of the estimators |
 //!
 //! Rates are in deg/s here (a person reads the viewer); the CSV and UDP outputs stay in SI.

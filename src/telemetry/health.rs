@@ -5,7 +5,8 @@
 //! Sources: the readers' [`SourceCounters`] (frames, CRC errors, resyncs, garbage, ring
 //! drops, disconnects), the filter thread's [`FilterHealth`] (gaps, invalid gyro samples,
 //! dropped outputs, the step time p99 over its last board second), and the output
-//! thread's own lag (host receive time to the output thread, p99 over the period).
+//! thread's own lag (host receive time to the sample's outputs sent: its UDP datagram out
+//! of the filter thread; p99 over the period).
 //! [`HealthTracker`] turns the cumulative counters into per-period rates.
 
 use crate::source::ingest::{CountersSnapshot, SourceCounters};
@@ -49,7 +50,8 @@ pub struct HealthSnapshot {
     pub retunes: u64,
     /// Filter step time p99 over its last board second, us.
     pub filter_step_p99_us: f64,
-    /// Host receive -> output thread, p99 over the period, ms (NaN without samples).
+    /// Host receive -> outputs sent (the filter thread's UDP send), p99 over the period,
+    /// ms (NaN without samples).
     pub output_lag_p99_ms: f64,
     /// Messages the viewer feed dropped (its queue full), cumulative.
     pub visual_drops: u64,
@@ -78,7 +80,7 @@ impl HealthTracker {
         }
     }
 
-    /// One output's lag (host receive to now), ns.
+    /// One sample's lag (host receive to its outputs sent), ns.
     pub fn record_lag(&mut self, ns: u64) {
         if self.lag_ns.len() < LAG_SAMPLES {
             self.lag_ns.push(ns);

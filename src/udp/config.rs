@@ -11,7 +11,6 @@
 //! multicast_ttl = 1          # IPv4 TTL / IPv6 hop limit of multicast (default 1)
 //! multicast_loop = true      # multicast also to this host's listeners (default true)
 //! broadcast = false          # allow broadcast destinations (SO_BROADCAST; default false)
-//! queue_samples = 1024       # output thread -> sender channel, samples (default 1024)
 //! ```
 //!
 //! Destinations are IP literals (no DNS lookups at load or reload), `ADDR:PORT` or
@@ -42,8 +41,6 @@ pub struct UdpConfigRaw {
     pub multicast_loop: Option<bool>,
     #[serde(default)]
     pub broadcast: Option<bool>,
-    #[serde(default)]
-    pub queue_samples: Option<i64>,
 }
 
 /// Payload format.
@@ -102,8 +99,6 @@ pub struct UdpConfig {
     pub multicast_ttl: u32,
     pub multicast_loop: bool,
     pub broadcast: bool,
-    /// Capacity of the sender's channel, samples (fixed at spawn; a reload keeps it).
-    pub queue_samples: usize,
 }
 
 impl UdpConfig {
@@ -118,7 +113,6 @@ impl UdpConfig {
             multicast_ttl: 1,
             multicast_loop: true,
             broadcast: false,
-            queue_samples: 1024,
         }
     }
 }
@@ -281,15 +275,6 @@ impl UdpConfigRaw {
             c.multicast_ttl = t as u32;
         }
         c.multicast_loop = self.multicast_loop.unwrap_or(true);
-        if let Some(q) = self.queue_samples {
-            if !(1..=1_000_000).contains(&q) {
-                return Err(err(
-                    key("queue_samples"),
-                    format!("{q}: must be 1..=1000000"),
-                ));
-            }
-            c.queue_samples = q as usize;
-        }
         Ok(c)
     }
 }

@@ -7,14 +7,14 @@
 //! - [`format`]: the binary datagram (`protocol/SPEC.md`, "UDP output format") and the
 //!   JSON object/array; pure.
 //! - [`config`]: the `[udp]` table, raw serde struct and its validation.
-//! - [`sender`]: the thread that owns the sockets, fed by a bounded channel; batching,
-//!   counters, reload. The filter never waits for the network: a full channel drops the
-//!   sample and counts it; send errors are counted and logged once per burst.
+//! - [`sender`]: [`UdpOutput`], run by the filter thread right after each sample's
+//!   estimates: the sockets (non-blocking, so a send never waits for the network),
+//!   batching, counters, reload. Send errors are counted and logged once per burst.
 //!
 //! ```text
-//!  output thread --UdpHandle::send (try_send)--> bounded channel --> "vgyro-udp" thread
-//!        SIGHUP --UdpHandle::reconfigure--------> control channel -/   batch, encode,
-//!                                                                      send to each socket
+//!  filter thread: estimates -> UdpOutput::send -> batch, encode, send to each socket
+//!  SIGHUP --UdpControl::reconfigure--> control channel --> taken by the filter thread
+//!                                                          between two samples
 //! ```
 
 pub mod config;
@@ -24,7 +24,7 @@ pub mod sender;
 pub use config::{
     Destination, DestinationKind, UdpConfig, UdpConfigError, UdpConfigRaw, UdpFormat,
 };
-pub use sender::{spawn_sender, UdpCountersSnapshot, UdpHandle, UdpSummary};
+pub use sender::{udp_output, UdpControl, UdpCountersSnapshot, UdpOutput, UdpSummary};
 
 /// Which fields of a sample are present (bit set) or absent (NaN on the wire).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -64,9 +64,9 @@ impl Status {
     pub const GAP: Self = Self(1 << 0);
     /// The attitude filter has an attitude.
     pub const ATTITUDE_INITIALISED: Self = Self(1 << 1);
-    /// Samples were dropped before the network since the previous sample sent (the
-    /// sender's channel was full).
-    pub const DROPPED_BEFORE: Self = Self(1 << 2);
+    // Bit 2 is reserved: the datagrams leave from the filter thread, so nothing is
+    // dropped between the filter and the network; frames lost before the filter (a full
+    // ring, the wire) show as `GAP`.
 
     pub fn contains(self, other: Self) -> bool {
         self.0 & other.0 == other.0

@@ -1,26 +1,29 @@
-//! The UDP sender thread `vgyro-udp`: owns one socket per destination, takes samples from
-//! a bounded channel, batches them (`samples_per_datagram`, or whatever is waiting after
-//! `max_delay`), encodes once and sends the same datagram to every destination.
+//! The UDP output, run by the output thread `vgyro-output` itself: one socket per
+//! destination, batching (`samples_per_datagram`, or whatever is waiting after
+//! `max_delay`), one encoding per datagram sent to every destination.
 //!
-//! Never blocking the caller: [`UdpHandle::send`] is a `try_send`; a full channel drops the
-//! sample, counts it and marks the next sample sent `DROPPED_BEFORE`. Sockets are
-//! non-blocking and connected (so a closed port reports `ECONNREFUSED`); a failed send is
-//! counted per destination and logged once per burst: a burst starts at an error after
-//! [`BURST_QUIET`] without one, and is reminded of at most every [`BURST_REMIND`]. A
-//! destination whose socket cannot be opened (no route, no interface) is retried at most
-//! once per [`REOPEN_EVERY`]. [`UdpHandle::reconfigure`] (SIGHUP) replaces the settings and
-//! the destination list without losing samples; unchanged destinations keep their socket
-//! and counters.
+//! It used to be a thread of its own behind a channel; that cost a thread wake-up per
+//! sample (about 1 % of a core at 200 Hz here, `bench/soak.py`) for nothing: the sockets
+//! are non-blocking, so a send never waits for the network, and a full socket buffer or
+//! an unreachable destination is a failed send, counted per destination and logged once
+//! per burst: a burst starts at an error after [`BURST_QUIET`] without one, and is
+//! reminded of at most every [`BURST_REMIND`]. The filter thread stays behind its bounded
+//! output channel, so it never waits for this either. Sockets are connected (so a closed
+//! port reports `ECONNREFUSED`); a destination whose socket cannot be opened (no route,
+//! no interface) is retried at most once per [`REOPEN_EVERY`].
+//!
+//! [`UdpControl::reconfigure`] (SIGHUP) hands new settings and destinations to the output
+//! thread through a control channel, without losing samples; unchanged destinations keep
+//! their socket and counters.
 
 use super::config::{Destination, DestinationKind, UdpConfig, UdpFormat};
 use super::format::{encode_binary, encode_json};
-use super::{Status, UdpSample};
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use super::UdpSample;
+use crossbeam_channel::{Receiver, Sender};
 use serde::Serialize;
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// An error after this long without one starts a new burst (and is logged).
@@ -33,7 +36,6 @@ pub const REOPEN_EVERY: Duration = Duration::from_secs(1);
 #[derive(Default)]
 struct Counters {
     samples: AtomicU64,
-    dropped: AtomicU64,
     datagrams: AtomicU64,
     bytes: AtomicU64,
     send_errors: AtomicU64,
@@ -44,10 +46,8 @@ struct Counters {
 /// Totals of the sender, all destinations together.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct UdpCountersSnapshot {
-    /// Samples accepted into the channel.
+    /// Samples handed to the output.
     pub samples: u64,
-    /// Samples dropped because the channel was full (or the thread gone).
-    pub dropped: u64,
     /// Datagrams sent successfully (one per destination).
     pub datagrams: u64,
     pub bytes: u64,
@@ -63,7 +63,6 @@ impl Counters {
         let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
         UdpCountersSnapshot {
             samples: g(&self.samples),
-            dropped: g(&self.dropped),
             datagrams: g(&self.datagrams),
             bytes: g(&self.bytes),
             send_errors: g(&self.send_errors),
@@ -83,7 +82,7 @@ pub struct DestinationSummary {
     pub bursts: u64,
 }
 
-/// What the sender did, returned when its thread ends.
+/// What the output did, returned when it is finished.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct UdpSummary {
     pub totals: UdpCountersSnapshot,
@@ -91,46 +90,24 @@ pub struct UdpSummary {
     pub destinations: Vec<DestinationSummary>,
 }
 
-/// The caller's side: cheap to clone; the thread ends (after sending what it holds) when
-/// every clone is dropped.
+/// The reload side (SIGHUP): cheap to clone, never blocks.
 #[derive(Clone)]
-pub struct UdpHandle {
-    tx: Sender<UdpSample>,
+pub struct UdpControl {
     ctl: Sender<UdpConfig>,
-    dropped_since: Arc<AtomicBool>,
     counters: Arc<Counters>,
 }
 
-impl std::fmt::Debug for UdpHandle {
+impl std::fmt::Debug for UdpControl {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("UdpHandle").finish_non_exhaustive()
+        f.debug_struct("UdpControl").finish_non_exhaustive()
     }
 }
 
-impl UdpHandle {
-    /// Queues one sample; never blocks. Returns false when it was dropped (counted).
-    pub fn send(&self, s: &UdpSample) -> bool {
-        let mut s = *s;
-        if self.dropped_since.swap(false, Ordering::Relaxed) {
-            s.status = s.status | Status::DROPPED_BEFORE;
-        }
-        match self.tx.try_send(s) {
-            Ok(()) => {
-                self.counters.samples.fetch_add(1, Ordering::Relaxed);
-                true
-            }
-            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
-                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
-                self.dropped_since.store(true, Ordering::Relaxed);
-                false
-            }
-        }
-    }
-
-    /// Replaces the settings and destinations (SIGHUP). `queue_samples` keeps its value
-    /// from the spawn. Never blocks.
+impl UdpControl {
+    /// Replaces the settings and destinations; they take effect when the output next
+    /// wakes (at once when it waits in [`UdpOutput::control`]'s select). Never blocks.
     pub fn reconfigure(&self, cfg: UdpConfig) {
-        // The control channel is unbounded; it only fails once the thread is gone.
+        // The control channel is unbounded; it only fails once the output is gone.
         let _ = self.ctl.send(cfg);
     }
 
@@ -139,24 +116,79 @@ impl UdpHandle {
     }
 }
 
-/// Spawns the sender thread `vgyro-udp`.
-pub fn spawn_sender(cfg: UdpConfig) -> std::io::Result<(UdpHandle, JoinHandle<UdpSummary>)> {
-    let (tx, rx) = crossbeam_channel::bounded(cfg.queue_samples.max(1));
+/// The UDP output and its control handle.
+pub fn udp_output(cfg: UdpConfig) -> (UdpOutput, UdpControl) {
     let (ctl, ctl_rx) = crossbeam_channel::unbounded();
     let counters = Arc::new(Counters::default());
-    let c = counters.clone();
-    let h = std::thread::Builder::new()
-        .name("vgyro-udp".into())
-        .spawn(move || Worker::new(cfg, c).run(rx, ctl_rx))?;
-    Ok((
-        UdpHandle {
-            tx,
-            ctl,
-            dropped_since: Arc::new(AtomicBool::new(false)),
-            counters,
+    (
+        UdpOutput {
+            w: Worker::new(cfg, counters.clone()),
+            ctl: ctl_rx,
         },
-        h,
-    ))
+        UdpControl { ctl, counters },
+    )
+}
+
+/// See the module doc. Owned by the thread that sends (the output thread).
+pub struct UdpOutput {
+    w: Worker,
+    ctl: Receiver<UdpConfig>,
+}
+
+impl std::fmt::Debug for UdpOutput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("UdpOutput")
+            .field("destinations", &self.w.dests.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl UdpOutput {
+    /// Adds one sample to the batch; sends the batch when it is full.
+    pub fn send(&mut self, s: &UdpSample) {
+        self.w.c.samples.fetch_add(1, Ordering::Relaxed);
+        self.w.push(*s);
+    }
+
+    /// When the batch waiting now must leave (`max_delay` after its first sample).
+    pub fn deadline(&self) -> Option<Instant> {
+        self.w.first_at.map(|t| t + self.w.cfg.max_delay)
+    }
+
+    /// Sends the waiting batch if its deadline is at or before `now`.
+    pub fn poll(&mut self, now: Instant) {
+        if self.deadline().is_some_and(|d| d <= now) {
+            self.w.flush();
+        }
+    }
+
+    /// New settings from [`UdpControl::reconfigure`] arrive here: select on it, and hand
+    /// what comes to [`UdpOutput::reconfigure`].
+    pub fn control(&self) -> &Receiver<UdpConfig> {
+        &self.ctl
+    }
+
+    /// Applies new settings (what is batched leaves first, under the old ones).
+    pub fn reconfigure(&mut self, cfg: UdpConfig) {
+        self.w.reconfigure(cfg);
+    }
+
+    /// Applies every reconfiguration waiting in the control channel.
+    pub fn apply_pending(&mut self) {
+        while let Ok(cfg) = self.ctl.try_recv() {
+            self.w.reconfigure(cfg);
+        }
+    }
+
+    pub fn counters(&self) -> UdpCountersSnapshot {
+        self.w.c.snapshot()
+    }
+
+    /// Sends what is batched and returns the totals.
+    pub fn finish(mut self) -> UdpSummary {
+        self.apply_pending();
+        self.w.finish()
+    }
 }
 
 /// Socket options that a destination's socket depends on.
@@ -349,35 +381,7 @@ impl Worker {
         }
     }
 
-    fn run(mut self, rx: Receiver<UdpSample>, ctl: Receiver<UdpConfig>) -> UdpSummary {
-        let mut ctl = ctl;
-        loop {
-            let timeout = match self.first_at {
-                Some(t) => (t + self.cfg.max_delay).saturating_duration_since(Instant::now()),
-                None => Duration::from_secs(3600),
-            };
-            crossbeam_channel::select! {
-                recv(rx) -> m => match m {
-                    Ok(s) => {
-                        self.push(s);
-                        // Take whatever else is waiting, so a backlog leaves in full batches.
-                        while let Ok(s) = rx.try_recv() {
-                            self.push(s);
-                        }
-                    }
-                    Err(_) => break,
-                },
-                recv(ctl) -> m => match m {
-                    Ok(cfg) => self.reconfigure(cfg),
-                    Err(_) => ctl = crossbeam_channel::never(),
-                },
-                default(timeout) => {
-                    if self.first_at.is_some() {
-                        self.flush();
-                    }
-                }
-            }
-        }
+    fn finish(mut self) -> UdpSummary {
         self.flush();
         let mut all = std::mem::take(&mut self.retired);
         all.extend(self.dests.iter().map(|d| (d.id, d.sum.clone())));
@@ -416,10 +420,9 @@ impl Worker {
         self.pending.clear();
     }
 
-    fn reconfigure(&mut self, mut cfg: UdpConfig) {
+    fn reconfigure(&mut self, cfg: UdpConfig) {
         // What is batched leaves with the settings it was batched under.
         self.flush();
-        cfg.queue_samples = self.cfg.queue_samples;
         let old_o = opts(&self.cfg);
         let o = opts(&cfg);
         let now = Instant::now();

@@ -213,6 +213,24 @@ fn a_busy_serve_port_is_an_error_naming_it() {
     );
 }
 
+/// A TCP port that was free a moment ago.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The static N = 3 dump's config plus a `[rerun]` table with `rerun` (keys), in `dir`.
+fn static_config_with(dir: &Path, rerun: &str) -> PathBuf {
+    let text =
+        std::fs::read_to_string(data("static_n3.toml")).unwrap() + &format!("\n[rerun]\n{rerun}");
+    let f = dir.join("config.toml");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
 /// Replays the 10 s static dump at 2x to a connect sink; a real viewer process (`rerun
 /// --save`, which stores what it receives) starts `late_ms` later. Returns the daemon's
 /// JSON summary and the viewer's file (`None` without the Rerun tools).
@@ -226,15 +244,11 @@ fn replay_to_late_viewer(
         return None;
     };
     let dir = tmpdir(name);
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let text = std::fs::read_to_string(data("static_n3.toml")).unwrap()
-        + &format!("\n[rerun]\nconnect = \"rerun+http://127.0.0.1:{port}/proxy\"\n{extra}");
-    let f = dir.join("late.toml");
-    std::fs::write(&f, text).unwrap();
+    let port = free_port();
+    let f = static_config_with(
+        &dir,
+        &format!("connect = \"rerun+http://127.0.0.1:{port}/proxy\"\n{extra}"),
+    );
     let received = dir.join("received.rrd");
     let vg = Command::new(env!("CARGO_BIN_EXE_vgyro"))
         .args(["replay"])
@@ -309,6 +323,89 @@ fn connect_sink_delivers_to_a_viewer_that_starts_late() {
         assert_eq!(
             v, "500 0.0 ['vgyro'] ['vgyro'] True True",
             "what the viewer got"
+        );
+    }
+}
+
+/// `spawn = true`: the daemon starts the viewer itself and streams to it. The viewer here
+/// is the real binary behind a wrapper (`spawn_executable`) that adds `--save`, so it runs
+/// without a window and stores what it receives (and has its own log: a spawned viewer
+/// inherits the daemon's stdout and stderr).
+#[test]
+fn spawn_sink_starts_a_viewer_and_streams_to_it() {
+    let Some(bin) = rerun_tools::rerun_bin() else {
+        eprintln!("VGYRO_RERUN_BIN not set: the spawn check skipped");
+        return;
+    };
+    let dir = tmpdir("spawn");
+    let received = dir.join("received.rrd");
+    let pidfile = dir.join("viewer.pid");
+    let wrapper = dir.join("rerun-wrapper");
+    std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\nexport XDG_CONFIG_HOME={d}/config XDG_DATA_HOME={d}/data \
+             XDG_CACHE_HOME={d}/cache RERUN_ANALYTICS=0\n\
+             if [ \"$1\" = --version ]; then exec {b} --version; fi\n\
+             echo $$ > {p}\nexec {b} --bind 127.0.0.1 \"$@\" --save {r} >{d}/viewer.log 2>&1\n",
+            d = dir.display(),
+            b = bin.display(),
+            p = pidfile.display(),
+            r = received.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(
+        &wrapper,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
+    let port = free_port();
+    let f = static_config_with(
+        &dir,
+        &format!(
+            "spawn = true\nspawn_port = {port}\nspawn_executable = \"{}\"\n",
+            wrapper.display()
+        ),
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_vgyro"))
+        .args(["replay"])
+        .arg(data("static_n3.bin"))
+        .arg("--config")
+        .arg(&f)
+        .args(["--speed", "2", "--json"])
+        .output()
+        .unwrap();
+    let pid = std::fs::read_to_string(&pidfile).unwrap_or_default();
+    // Let the last chunks arrive, then stop the viewer (SIGINT flushes its file).
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    if !pid.trim().is_empty() {
+        let _ = Command::new("kill").args(["-INT", pid.trim()]).status();
+        let t = std::time::Instant::now();
+        while Command::new("kill")
+            .args(["-0", pid.trim()])
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+            && t.elapsed() < std::time::Duration::from_secs(10)
+        {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    }
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!pid.trim().is_empty(), "the viewer was not spawned");
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["rerun"]["samples"], 500);
+    assert_eq!(summary["rerun"]["viewer_drops"], 0, "{}", summary["rerun"]);
+    assert!(received.exists(), "the spawned viewer stored nothing");
+    if let Some(v) = viewer_view(&received) {
+        assert_eq!(
+            v, "500 0.0 ['vgyro'] ['vgyro'] True True",
+            "what the spawned viewer got"
         );
     }
 }

@@ -12,6 +12,8 @@ pub struct RerunConfigRaw {
     pub spawn: Option<bool>,
     /// Port the spawned viewer listens on.
     pub spawn_port: Option<u16>,
+    /// The viewer binary to spawn (default: `rerun` on PATH).
+    pub spawn_executable: Option<String>,
     /// Stream to a running viewer, e.g. `rerun+http://127.0.0.1:9876/proxy`.
     pub connect: Option<String>,
     /// Serve gRPC on this port for viewers that connect later (`rerun --connect`).
@@ -35,6 +37,14 @@ pub struct RerunConfigRaw {
 /// sink, so this sets most of the Rerun side's CPU (bench/soak.py).
 pub const FLUSH_PERIOD_MS_DEFAULT: u64 = 500;
 
+/// The spawn sink: a viewer started by the daemon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpawnSettings {
+    pub port: u16,
+    /// Path of the viewer binary; `None`: `rerun` on PATH.
+    pub executable: Option<String>,
+}
+
 /// The serve sink.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServeSettings {
@@ -46,7 +56,7 @@ pub struct ServeSettings {
 /// Validated `[rerun]` (plus `--rrd` from the command line).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RerunSettings {
-    pub spawn: Option<u16>,
+    pub spawn: Option<SpawnSettings>,
     pub connect: Option<String>,
     pub serve: Option<ServeSettings>,
     pub save: Option<PathBuf>,
@@ -177,10 +187,23 @@ impl RerunConfigRaw {
             }
         };
         let spawn = match (self.spawn, self.spawn_port) {
-            (Some(true), p) => Some(p.unwrap_or(9876)),
+            (Some(true), p) => Some(SpawnSettings {
+                port: p.unwrap_or(9876),
+                executable: self.spawn_executable.clone(),
+            }),
             (_, Some(_)) => return Err(err("spawn_port", "needs spawn = true".into())),
-            _ => None,
+            _ => {
+                if self.spawn_executable.is_some() {
+                    return Err(err("spawn_executable", "needs spawn = true".into()));
+                }
+                None
+            }
         };
+        if let Some(e) = self.spawn_executable.as_deref() {
+            if e.is_empty() {
+                return Err(err("spawn_executable", "is empty".into()));
+            }
+        }
         Ok(RerunSettings {
             spawn,
             connect: self.connect.clone(),
@@ -221,7 +244,7 @@ mod tests {
         assert!(!s.any_sink());
         assert_eq!((s.visual_rate_hz, s.queue_capacity), (50.0, 1024));
         let s = parse("spawn = true\nserve_port = 9877\nsave = \"a.rrd\"").unwrap();
-        assert_eq!(s.spawn, Some(9876));
+        assert_eq!(s.spawn.map(|s| (s.port, s.executable)), Some((9876, None)));
         let serve = s.serve.unwrap();
         assert_eq!(
             (serve.bind.as_str(), serve.port, serve.memory_limit_bytes),
@@ -243,6 +266,11 @@ mod tests {
             ("serve_memory_limit_mib = 3.0", "rerun.serve_port"),
             ("backlog_mib = -1.0", "rerun.backlog_mib"),
             ("spawn_port = 1", "rerun.spawn_port"),
+            ("spawn_executable = \"/x/rerun\"", "rerun.spawn_executable"),
+            (
+                "spawn = true\nspawn_executable = \"\"",
+                "rerun.spawn_executable",
+            ),
         ] {
             assert_eq!(parse(text).unwrap_err().key, key, "{text}");
         }

@@ -77,10 +77,12 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
     // flushes the sinks in order, and only a link can stall) but kept ~15 MiB more
     // resident (bench/soak.py, 3 min A/B); shutdown is bounded by the join deadline
     // in the pipeline either way.
-    if let Some(port) = s.spawn {
+    if let Some(sp) = &s.spawn {
+        let port = sp.port;
         let opts = rerun::SpawnOptions {
             port,
             memory_limit: "25%".into(),
+            executable_path: sp.executable.clone(),
             ..Default::default()
         };
         let info = rerun::spawn(&opts)

@@ -129,11 +129,15 @@ fn a_stalled_output_thread_costs_no_datagram() {
         UdpConfig::with_destinations(vec![Destination::new(addr)]),
         tx,
     );
-    rig.push(300);
-    // Every sample's datagram arrives, in order, while the channel is full.
+    // Every sample's datagram arrives, in order, while the channel is full. Twenty frames
+    // at a time: a burst of 300 datagrams could overflow the receiving socket's buffer
+    // (a loss at the receiver, which no sender sees) on a busy machine.
     let mut seqs = Vec::new();
-    while seqs.len() < 300 {
-        seqs.extend(recv_seqs(&sock).expect("a datagram per sample"));
+    for k in 1..=15 {
+        rig.push(20);
+        while seqs.len() < 20 * k {
+            seqs.extend(recv_seqs(&sock).expect("a datagram per sample"));
+        }
     }
     for w in seqs.windows(2) {
         assert_eq!(w[1], w[0].wrapping_add(1), "datagrams in board order");

@@ -1,18 +1,18 @@
-//! The UDP output, run by the output thread `vgyro-output` itself: one socket per
-//! destination, batching (`samples_per_datagram`, or whatever is waiting after
-//! `max_delay`), one encoding per datagram sent to every destination.
+//! The UDP output, run by the filter thread itself, right after each sample's estimates:
+//! one socket per destination, batching (`samples_per_datagram`, or whatever is waiting
+//! after `max_delay`), one encoding per datagram sent to every destination.
 //!
-//! It used to be a thread of its own behind a channel; that cost a thread wake-up per
-//! sample (about 1 % of a core at 200 Hz here, `bench/soak.py`) for nothing: the sockets
-//! are non-blocking, so a send never waits for the network, and a full socket buffer or
-//! an unreachable destination is a failed send, counted per destination and logged once
-//! per burst: a burst starts at an error after [`BURST_QUIET`] without one, and is
-//! reminded of at most every [`BURST_REMIND`]. The filter thread stays behind its bounded
-//! output channel, so it never waits for this either. Sockets are connected (so a closed
-//! port reports `ECONNREFUSED`); a destination whose socket cannot be opened (no route,
-//! no interface) is retried at most once per [`REOPEN_EVERY`].
+//! It used to be a thread of its own behind a channel, fed by the output thread; those
+//! two hand-offs cost a thread wake-up each per sample (together about 1.3 % of a core at
+//! 200 Hz here, `bench/soak.py`). The sockets are non-blocking, so a send never waits for
+//! the network: a full socket buffer or an unreachable destination is a failed send,
+//! counted per destination and logged once per burst (a burst starts at an error after
+//! [`BURST_QUIET`] without one, and is reminded of at most every [`BURST_REMIND`]).
+//! Sockets are connected (so a closed port reports `ECONNREFUSED`); a destination whose
+//! socket cannot be opened (no route, no interface) is retried at most once per
+//! [`REOPEN_EVERY`].
 //!
-//! [`UdpControl::reconfigure`] (SIGHUP) hands new settings and destinations to the output
+//! [`UdpControl::reconfigure`] (SIGHUP) hands new settings and destinations to the filter
 //! thread through a control channel, without losing samples; unchanged destinations keep
 //! their socket and counters.
 
@@ -104,8 +104,9 @@ impl std::fmt::Debug for UdpControl {
 }
 
 impl UdpControl {
-    /// Replaces the settings and destinations; they take effect when the output next
-    /// wakes (at once when it waits in [`UdpOutput::control`]'s select). Never blocks.
+    /// Replaces the settings and destinations; they take effect at the owner's next
+    /// [`UdpOutput::apply_pending`] (the filter thread calls it between two samples, and
+    /// at least every [`crate::filter_thread::IDLE`] when no data comes). Never blocks.
     pub fn reconfigure(&self, cfg: UdpConfig) {
         // The control channel is unbounded; it only fails once the output is gone.
         let _ = self.ctl.send(cfg);
@@ -129,7 +130,7 @@ pub fn udp_output(cfg: UdpConfig) -> (UdpOutput, UdpControl) {
     )
 }
 
-/// See the module doc. Owned by the thread that sends (the output thread).
+/// See the module doc. Owned by the thread that sends (the filter thread).
 pub struct UdpOutput {
     w: Worker,
     ctl: Receiver<UdpConfig>,
@@ -162,26 +163,12 @@ impl UdpOutput {
         }
     }
 
-    /// New settings from [`UdpControl::reconfigure`] arrive here: select on it, and hand
-    /// what comes to [`UdpOutput::reconfigure`].
-    pub fn control(&self) -> &Receiver<UdpConfig> {
-        &self.ctl
-    }
-
-    /// Applies new settings (what is batched leaves first, under the old ones).
-    pub fn reconfigure(&mut self, cfg: UdpConfig) {
-        self.w.reconfigure(cfg);
-    }
-
-    /// Applies every reconfiguration waiting in the control channel.
+    /// Applies every reconfiguration [`UdpControl::reconfigure`] sent since the last call
+    /// (what is batched leaves first, under the old settings).
     pub fn apply_pending(&mut self) {
         while let Ok(cfg) = self.ctl.try_recv() {
             self.w.reconfigure(cfg);
         }
-    }
-
-    pub fn counters(&self) -> UdpCountersSnapshot {
-        self.w.c.snapshot()
     }
 
     /// Sends what is batched and returns the totals.

@@ -12,11 +12,11 @@
 //! over the three axes (AVAR averaged), on a one-hour static run.
 #![allow(clippy::needless_range_loop)]
 
-#[path = "../tests/attitude_eval/baselines.rs"]
+#[path = "../tests/integration/attitude_eval/baselines.rs"]
 mod baselines;
-#[path = "../tests/attitude_eval/harness.rs"]
+#[path = "../tests/integration/attitude_eval/harness.rs"]
 mod harness;
-#[path = "../tests/attitude_eval/long_runs.rs"]
+#[path = "../tests/integration/attitude_eval/long_runs.rs"]
 mod long_runs;
 
 use std::fmt::Write as _;
@@ -24,8 +24,8 @@ use std::path::{Path, PathBuf};
 
 use baselines::{Baseline, Gains};
 use harness::{angle_error, record, ErrStats, Mekf, Rec, Scenario};
+use vgyro::estimation::units::{DEG, DEG_PER_H};
 use vgyro::plot::{self, Chart, Series, Style};
-use vgyro::units::{DEG, DEG_PER_H};
 
 pub(crate) type Res<T> = Result<T, String>;
 /// Per-window statistics, the total error every 10th sample (s, deg), and our filter.

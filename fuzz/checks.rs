@@ -40,7 +40,9 @@ fn line_in(msg: &str) -> Option<usize> {
 /// binary datagram that decodes re-encodes to one that decodes to the same samples, and
 /// a JSON one to the same values.
 pub fn udp_datagram(data: &[u8]) {
-    use vgyro::udp::format::{decode_any, decode_binary, decode_json, encode_binary, encode_json};
+    use vgyro::outputs::udp::format::{
+        decode_any, decode_binary, decode_json, encode_binary, encode_json,
+    };
     let _ = decode_any(data);
     if let Ok((h, samples)) = decode_binary(data) {
         assert_eq!(usize::from(h.count), samples.len());

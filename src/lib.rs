@@ -49,61 +49,48 @@
 //!
 //! # Layout
 //!
+//! The folders follow the data path; each layer imports only the layers below it
+//! (checked by `tests/integration/layering.rs`, which reads the `crate::` paths):
+//!
+//! ```text
+//!  commands (binary: src/commands, one module per subcommand)
+//!    |
+//!  daemon/ --------------+----------------+          import/   eval/ -- plot/
+//!    source, ring,       |                |            |         |
+//!    front_end, threads  v                v            |         |
+//!    pipeline        outputs/         config           |         |
+//!                      udp, telemetry  (assembles the  |         |
+//!                        |             sections)       |         |
+//!                        v                             v         v
+//!  sim/ (model pure; board = its byte stream) ---> estimation/ (pure: no I/O)
+//!                                                  fusion, attitude, allan, online,
+//!                                                  mounting, units
+//! ```
+//!
+//! - [`daemon`]: the live data path and its threads (sources, ring, front end,
+//!   estimator bank, filter / identification / output threads, capture, pipeline,
+//!   systemd notifications).
+//! - [`estimation`]: the pure core: [`estimation::fusion`] (first level, the virtual gyro),
+//!   [`estimation::attitude`] (second level), [`estimation::allan`] (Allan-variance engine),
+//!   [`estimation::online`] (online identification and guarded retune), mounting, units.
+//! - [`outputs`]: [`outputs::udp`] (datagrams) and [`outputs::telemetry`] (Rerun viewer
+//!   feed, health counters), side by side.
+//! - [`sim`]: the pure simulated-board model (truth for every accuracy test) and
+//!   [`sim::board`], its byte stream on a file, stdout or a pseudo-terminal.
 //! - [`config`]: the TOML file, raw serde structs validated into typed values; errors
 //!   name file, key and line.
-//! - [`source`]: [`source::serial`] (tokio reader tasks), [`source::replay`] (dump files),
-//!   [`source::ingest`] (bytes -> frames -> ring, shared by both).
-//! - [`ring`]: the reader -> filter hand-off.
-//! - [`frame`]: [`frame::RxFrame`], a frame with its host receive time.
-//! - [`process`]: the filter thread's pure front end (raw counts -> SI, board timeline).
-//! - [`filter_thread`]: the thread itself.
-//! - [`output`], [`sink`]: what the filter emits and the thread that writes it.
-//! - [`capture`], [`record`]: raw byte captures.
-//! - [`sim`]: the pure simulated-board model (truth for every accuracy test);
-//!   [`board`]: its byte stream, on a file, stdout or a pseudo-terminal.
-//! - [`estimators`]: the bank the filter thread runs per sample (OLC, Kalman virtual
-//!   gyro, attitude); [`fusion`] (first level), [`attitude`] (second level).
-//! - [`allan`]: the Allan-variance engine; [`online`] its online identification and
-//!   guarded retune; [`identify`] the filter thread's side of it.
-//! - [`telemetry`]: the Rerun viewer feed (entities, blueprint, sinks) and the health
-//!   counters.
-//! - [`udp`]: the UDP output formats and sender; [`plot`]: SVG/PNG charts; [`eval`]: the
-//!   accuracy benchmark against known truth.
-//! - [`inspect`]: dump summaries.
 //! - [`import`]: logs a user already has (CSV per unit, CSV with several triads, ROS 2
 //!   MCAP bags) aligned onto one grid and written as a dump with its `.meta.toml`.
-//! - [`mounting`], [`units`]: mounting matrices and unit conversions.
-//! - [`pipeline`]: wires the threads for `run` and `replay`; [`notify`]: systemd's
-//!   READY / WATCHDOG / STATUS notifications.
+//! - [`eval`]: the accuracy benchmark against known truth; [`plot`]: its SVG/PNG charts.
 //!
 //! The wire format lives in the `vgyro-protocol` crate (`protocol/SPEC.md`).
 #![deny(unsafe_code)]
 
-pub mod allan;
-pub mod attitude;
-pub mod board;
-pub mod capture;
 pub mod config;
-pub mod estimators;
+pub mod daemon;
+pub mod estimation;
 pub mod eval;
-pub mod filter_thread;
-pub mod frame;
-pub mod fusion;
-pub mod identify;
 pub mod import;
-pub mod inspect;
-pub mod mounting;
-pub mod notify;
-pub mod online;
-pub mod output;
-pub mod pipeline;
+pub mod outputs;
 pub mod plot;
-pub mod process;
-pub mod record;
-pub mod ring;
 pub mod sim;
-pub mod sink;
-pub mod source;
-pub mod telemetry;
-pub mod udp;
-pub mod units;

@@ -7,10 +7,11 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::time::Duration;
-use vgyro::board::Unplug;
-use vgyro::config::{Config, ConfigError, SerialConfig};
-use vgyro::pipeline::{self, OutputOptions, RunOptions};
-use vgyro::source::replay::{Chunking, Pacing};
+use vgyro::config::{Config, ConfigError};
+use vgyro::daemon::pipeline::{self, OutputOptions, RunOptions};
+use vgyro::daemon::source::replay::{Chunking, Pacing};
+use vgyro::daemon::source::serial::SerialConfig;
+use vgyro::sim::board::Unplug;
 
 #[derive(Parser)]
 #[command(
@@ -176,18 +177,18 @@ struct UdpArgs {
 }
 
 impl UdpArgs {
-    fn config(&self) -> anyhow::Result<Option<vgyro::udp::UdpConfig>> {
+    fn config(&self) -> anyhow::Result<Option<vgyro::outputs::udp::UdpConfig>> {
         if self.destinations.is_empty() {
             return Ok(None);
         }
         let format = match self.udp_format.as_str() {
-            "binary" => vgyro::udp::UdpFormat::Binary,
-            "json" => vgyro::udp::UdpFormat::Json,
+            "binary" => vgyro::outputs::udp::UdpFormat::Binary,
+            "json" => vgyro::outputs::udp::UdpFormat::Json,
             o => {
                 return Err(UsageError(format!("--udp-format {o}: expected binary or json")).into())
             }
         };
-        let raw = vgyro::udp::UdpConfigRaw {
+        let raw = vgyro::outputs::udp::UdpConfigRaw {
             destinations: self.destinations.clone(),
             format: Some(format),
             broadcast: Some(true),
@@ -387,10 +388,10 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                 if out.is_some() {
                     return Err(UsageError("--pty and --out exclude each other".into()).into());
                 }
-                let mut board = vgyro::board::PtyBoard::open(pty_link.as_deref())?;
+                let mut board = vgyro::sim::board::PtyBoard::open(pty_link.as_deref())?;
                 println!("{}", board.path());
                 let stop = std::sync::atomic::AtomicBool::new(false);
-                let s = vgyro::board::run_pty(
+                let s = vgyro::sim::board::run_pty(
                     &model,
                     seed,
                     Some(duration_s),
@@ -413,12 +414,14 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             let s = if out.as_os_str() == "-" {
                 let stdout = std::io::stdout();
                 let mut lock = stdout.lock();
-                vgyro::board::write_stream(&model, seed, duration_s, speed, &mut lock, truth_w)?
+                vgyro::sim::board::write_stream(
+                    &model, seed, duration_s, speed, &mut lock, truth_w,
+                )?
             } else {
                 let mut f = std::io::BufWriter::new(
                     std::fs::File::create(&out).with_context(|| format!("{}", out.display()))?,
                 );
-                vgyro::board::write_stream(&model, seed, duration_s, speed, &mut f, truth_w)?
+                vgyro::sim::board::write_stream(&model, seed, duration_s, speed, &mut f, truth_w)?
             };
             if let Some(mut t) = truth_file {
                 std::io::Write::flush(&mut t)?;
@@ -453,7 +456,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             if let Some(b) = baud {
                 pc.baud = b;
             }
-            let s = vgyro::record::record(&pc, &out, duration(duration_s)?, force)?;
+            let s = commands::record::record(&pc, &out, duration(duration_s)?, force)?;
             eprintln!(
                 "recorded {} bytes to {}: {} frames ({} samples), {} CRC errors, {} garbage bytes, {} missing, {} disconnects",
                 s.bytes_written,
@@ -527,7 +530,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
         Cmd::Listen(a) => commands::listen::run(a),
         Cmd::Import(a) => commands::import::run(*a),
         Cmd::Inspect { dump, json } => {
-            let r = vgyro::inspect::inspect(&dump)?;
+            let r = commands::inspect::inspect(&dump)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&r)?);
             } else {

@@ -3,10 +3,10 @@
 //! (oldest dropped and counted), and the process's resident memory grows by far less
 //! than the data that went through.
 
-use vgyro::estimators::Estimates;
-use vgyro::output::EstimateRow;
-use vgyro::ring::FullPolicy;
-use vgyro::telemetry::{self, visual_queue, RerunSettings, VisualMsg, VisualSample};
+use vgyro::daemon::estimators::Estimates;
+use vgyro::daemon::ring::FullPolicy;
+use vgyro::daemon::rows::EstimateRow;
+use vgyro::outputs::telemetry::{self, visual_queue, RerunSettings, VisualMsg, VisualSample};
 
 fn rss_bytes() -> u64 {
     let s = std::fs::read_to_string("/proc/self/status").unwrap();

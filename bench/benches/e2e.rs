@@ -4,7 +4,7 @@
 //! viewer connected), the first level, the attitude filter and online identification on.
 //!
 //! `cargo bench -p vgyro-bench --bench e2e [-- SECONDS]` (default 60 s). The daemon is
-//! `vgyro::pipeline::run` in this process, reading the pty through the real serial path;
+//! `vgyro::daemon::pipeline::run` in this process, reading the pty through the real serial path;
 //! the board is the simulator's byte stream, written one sample period at a time by a
 //! paced thread that stamps each frame's sequence number with the time its last byte
 //! was written. The client decodes each binary datagram (one sample each) and looks the
@@ -17,9 +17,9 @@ use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vgyro::board::{BoardStream, PtyBoard};
 use vgyro::config::Config;
-use vgyro::pipeline::{run, OutputOptions, RunOptions};
+use vgyro::daemon::pipeline::{run, OutputOptions, RunOptions};
+use vgyro::sim::board::{BoardStream, PtyBoard};
 use vgyro_protocol::{Decoder, Frame};
 
 const RATE_HZ: f64 = 200.0;
@@ -87,7 +87,7 @@ fn main() {
                     continue;
                 };
                 let now = t0.elapsed().as_nanos() as u64;
-                let Ok((_, samples)) = vgyro::udp::format::decode_binary(&buf[..n]) else {
+                let Ok((_, samples)) = vgyro::outputs::udp::format::decode_binary(&buf[..n]) else {
                     continue;
                 };
                 for s in samples {

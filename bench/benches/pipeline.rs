@@ -16,7 +16,7 @@ use std::hint::black_box;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use vgyro::frame::RxFrame;
+use vgyro::daemon::frame::RxFrame;
 use vgyro_protocol::{encode_sample, Decoder, Frame, Sample, Status, MAX_GYROS};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -203,7 +203,10 @@ type Consumer = Box<dyn FnMut() -> Option<RxFrame> + Send>;
 /// The three queues behind one interface, each with the daemon's wake-up scheme (the
 /// producer unparks the consumer after a push; the consumer parks when empty).
 enum Q {
-    Rtrb(vgyro::ring::RingProducer, vgyro::ring::RingConsumer),
+    Rtrb(
+        vgyro::daemon::ring::RingProducer,
+        vgyro::daemon::ring::RingConsumer,
+    ),
     ArrayQueue(Arc<crossbeam_queue::ArrayQueue<RxFrame>>),
     Channel(
         crossbeam_channel::Sender<RxFrame>,
@@ -214,7 +217,7 @@ enum Q {
 fn ring_run(kind: &str, frames: u64, pace: Option<Duration>, busy: bool) -> (f64, Vec<u64>) {
     let q = match kind {
         "rtrb" => {
-            let (p, c) = vgyro::ring::ring(4096, vgyro::ring::FullPolicy::Wait);
+            let (p, c) = vgyro::daemon::ring::ring(4096, vgyro::daemon::ring::FullPolicy::Wait);
             Q::Rtrb(p, c)
         }
         "ArrayQueue" => Q::ArrayQueue(Arc::new(crossbeam_queue::ArrayQueue::new(4096))),
@@ -350,7 +353,7 @@ fn bench_replay() {
     if std::fs::metadata(&dump).map(|m| m.len()).unwrap_or(0) < 38_000_000 {
         let t0 = Instant::now();
         let mut f = std::io::BufWriter::new(std::fs::File::create(&dump).expect("dump"));
-        vgyro::board::write_stream(&model, 1, 3600.0, None, &mut f, None).expect("simulate");
+        vgyro::sim::board::write_stream(&model, 1, 3600.0, None, &mut f, None).expect("simulate");
         println!(
             "(simulated the one-hour dump in {:.1} s)",
             t0.elapsed().as_secs_f64()
@@ -370,7 +373,7 @@ fn bench_replay() {
         ("both levels (+ attitude)", &cfg),
     ] {
         for csv in [false, true] {
-            let out = vgyro::pipeline::OutputOptions {
+            let out = vgyro::daemon::pipeline::OutputOptions {
                 csv: csv.then(|| dir.join("hour.csv")),
                 log_seconds: false,
                 udp: None,
@@ -380,11 +383,11 @@ fn bench_replay() {
             let mut t = Vec::new();
             for _ in 0..3 {
                 let t0 = Instant::now();
-                let s = vgyro::pipeline::replay(
+                let s = vgyro::daemon::pipeline::replay(
                     c,
                     &dump,
-                    vgyro::source::replay::Pacing::Fast,
-                    vgyro::source::replay::Chunking::Fixed(1 << 16),
+                    vgyro::daemon::source::replay::Pacing::Fast,
+                    vgyro::daemon::source::replay::Chunking::Fixed(1 << 16),
                     &out,
                 )
                 .expect("replay");
@@ -402,49 +405,49 @@ fn bench_replay() {
 }
 
 fn bench_filter() {
-    use vgyro::estimators::EstimatorBank;
+    use vgyro::daemon::estimators::EstimatorBank;
     println!("## one 200 Hz estimator step (OLC + Kalman [+ attitude]), all three axes");
     println!("| array | filter | p50 us | p99 us |");
     println!("| --- | --- | --- | --- |");
     for (n, skew, with_attitude) in [(3usize, false, false), (3, false, true), (16, true, false)] {
-        let noise = vgyro::fusion::ArrayNoise::from_datasheet(
+        let noise = vgyro::estimation::fusion::ArrayNoise::from_datasheet(
             &vec![0.3; n],
             &vec![3.0; n],
-            &vgyro::fusion::Correlation::Uniform(0.3),
-            &vgyro::fusion::Correlation::Uniform(0.3),
+            &vgyro::estimation::fusion::Correlation::Uniform(0.3),
+            &vgyro::estimation::fusion::Correlation::Uniform(0.3),
         )
         .expect("noise");
-        let settings = vgyro::estimators::FusionSettings {
+        let settings = vgyro::daemon::estimators::FusionSettings {
             noise,
-            rate_model: vgyro::fusion::RateModel::BandwidthHz(10.0),
-            kind: vgyro::estimators::FilterKind::Auto,
-            tikhonov: vgyro::fusion::DEFAULT_TIKHONOV,
+            rate_model: vgyro::estimation::fusion::RateModel::BandwidthHz(10.0),
+            kind: vgyro::daemon::estimators::FilterKind::Auto,
+            tikhonov: vgyro::estimation::fusion::DEFAULT_TIKHONOV,
             init: Default::default(),
         };
         let mounting: Vec<_> = (0..n)
             .map(|i| {
                 if skew {
-                    vgyro::mounting::from_rpy_deg([
+                    vgyro::estimation::mounting::from_rpy_deg([
                         10.0 * i as f64,
                         7.0 * i as f64,
                         13.0 * i as f64,
                     ])
                 } else {
-                    vgyro::mounting::IDENTITY
+                    vgyro::estimation::mounting::IDENTITY
                 }
             })
             .collect();
         let mut bank = EstimatorBank::new(&settings, &mounting, 0.005).expect("bank");
         if with_attitude {
-            bank.with_attitude(&vgyro::attitude::AttitudeSettings {
-                initial_attitude: vgyro::attitude::InitialAttitude::Quaternion {
+            bank.with_attitude(&vgyro::estimation::attitude::AttitudeSettings {
+                initial_attitude: vgyro::estimation::attitude::InitialAttitude::Quaternion {
                     q: [1.0, 0.0, 0.0, 0.0],
                 },
-                ..vgyro::attitude::AttitudeSettings::DEFAULT
+                ..vgyro::estimation::attitude::AttitudeSettings::DEFAULT
             })
             .expect("attitude");
         }
-        let mut s = vgyro::process::SiSample {
+        let mut s = vgyro::daemon::front_end::SiSample {
             t_s: 0.0,
             t_board_us: 0,
             host_ns: 0,

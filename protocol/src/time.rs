@@ -40,6 +40,25 @@ impl TimestampUnwrapper {
     pub fn reset(&mut self) {
         self.last = None;
     }
+
+    /// The step [`unwrap`](Self::unwrap) would take to `t_us` (`(t_us - last) mod 2^32`),
+    /// without taking it; `None` before the first timestamp. This is what the board-reset
+    /// rule ([`is_board_reset`]) looks at before the step is accepted.
+    pub fn step_to(&self, t_us: u32) -> Option<u32> {
+        self.last.map(|(prev, _)| t_us_delta(prev, t_us))
+    }
+
+    /// The last timestamp and its unwrapped value.
+    pub fn last(&self) -> Option<(u32, u64)> {
+        self.last
+    }
+
+    /// Continues the timeline from `t_us` at the unwrapped time `at` instead of stepping to
+    /// it: after a board reset the new clock opens a segment at a time the caller chooses
+    /// (SPEC.md section 7.1).
+    pub fn restart_at(&mut self, t_us: u32, at: u64) {
+        self.last = Some((t_us, at));
+    }
 }
 
 /// Shortest forward step of board time that is checked against the sequence counter, us.
@@ -145,5 +164,17 @@ mod tests {
         assert_eq!(u.unwrap(5_000), 4_294_972_296);
         assert_eq!(t_us_delta(u32::MAX, 0), 1);
         assert_eq!(t_us_delta(4_294_962_296, 3_704), 8_704);
+    }
+
+    #[test]
+    fn a_restart_continues_from_the_chosen_time() {
+        let mut u = TimestampUnwrapper::new();
+        assert_eq!(u.step_to(7), None);
+        u.unwrap(4_000_000_000);
+        // The board restarted: its clock is back near 0.
+        assert_eq!(u.step_to(40), Some(294_967_336));
+        u.restart_at(40, 5_000_000_000);
+        assert_eq!(u.last(), Some((40, 5_000_000_000)));
+        assert_eq!(u.unwrap(5_040), 5_000_005_000);
     }
 }

@@ -3,7 +3,7 @@
 //!
 //! Inputs ([`input`]): a dump decoded with the board config (every gyro and axis, sensor
 //! frame, rad/s), or `--input` files (text columns, gzip by `.gz`, or raw f64le). The
-//! numbers ([`analysis`]) come from [`vgyro::allan`]; outputs are a table or `--json`
+//! numbers ([`analysis`]) come from [`vgyro::estimation::allan`]; outputs are a table or `--json`
 //! ([`output`]), `--plot` and `--report` ([`report`]).
 
 mod analysis;
@@ -18,7 +18,7 @@ use anyhow::Context as _;
 
 use analysis::DataType;
 use input::{Channels, ColumnSpec};
-use vgyro::allan::{AllanConfig, Statistic, TauGrid};
+use vgyro::estimation::allan::{AllanConfig, Statistic, TauGrid};
 
 /// `--deviation`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -1,16 +1,16 @@
 //! `vgyro analyze --config FILE [--json]`: the steady-state (Riccati) analysis of the
 //! configured virtual gyro: gain, fused-rate error std, equivalent ARW and RRW (drift), the
 //! -3 dB bandwidth and DC gain, and the improvement factors against the best single gyro,
-//! the plain average and the optimal fixed combination (`vgyro::fusion::Analysis`).
+//! the plain average and the optimal fixed combination (`vgyro::estimation::fusion::Analysis`).
 //! A DC gain off 1 by more than 0.1 % is printed as a warning (and logged).
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use vgyro::config::Config;
+use vgyro::estimation::fusion::Analysis;
+use vgyro::estimation::units::{DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 use vgyro::eval::report::g3;
-use vgyro::fusion::Analysis;
-use vgyro::units::{DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 
 /// Arguments of `vgyro analyze`.
 #[derive(clap::Args, Debug)]

@@ -6,10 +6,10 @@
 use std::path::PathBuf;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use vgyro::estimation::units::DEG;
 use vgyro::import::align::{GridOptions, Span};
 use vgyro::import::csv::{ColRef, CsvSpec, Delimiter, TimeSource, UnitColumns};
 use vgyro::import::{self, ImportError, Input, Pick, Request, UnitNames};
-use vgyro::units::DEG;
 
 const AFTER_HELP: &str = "\
 Units are counted from 1 in the order of the files (or topics). One file with several

@@ -9,9 +9,9 @@ use anyhow::Context;
 use std::io::Write;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
-use vgyro::udp::config::parse_socket_addr;
-use vgyro::udp::format::{decode_any, Decoded, JsonSample};
-use vgyro::udp::UdpSample;
+use vgyro::outputs::udp::config::parse_socket_addr;
+use vgyro::outputs::udp::format::{decode_any, Decoded, JsonSample};
+use vgyro::outputs::udp::UdpSample;
 
 /// Arguments of `vgyro listen`.
 #[derive(clap::Args, Debug)]

@@ -4,4 +4,6 @@ pub mod allan;
 pub mod analyze;
 pub mod eval;
 pub mod import;
+pub mod inspect;
 pub mod listen;
+pub mod record;

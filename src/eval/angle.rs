@@ -16,7 +16,7 @@
 //!
 //! The turn-on bias is deterministic within a run (a ramp `w'b(t0) t`), random over seeds,
 //! so the RMS over seeds follows the same formula. Weights: single gyro `e_0`, plain average
-//! `1/N`, OLC the optimal weights of `crate::fusion::optimal_weights` (the bank's). The
+//! `1/N`, OLC the optimal weights of `crate::estimation::fusion::optimal_weights` (the bank's). The
 //! low-passed rows (unit DC gain, time constant 16 ms at 10 Hz) share their input's
 //! prediction for `t >= 1 s`.
 //!
@@ -34,10 +34,10 @@
 use serde::Serialize;
 
 use super::{Est, N_EST};
-use crate::estimators::FusionSettings;
-use crate::fusion::matrix::Mat;
-use crate::fusion::{optimal_weights, Analysis};
-use crate::units::DEG;
+use crate::daemon::estimators::FusionSettings;
+use crate::estimation::fusion::matrix::Mat;
+use crate::estimation::fusion::{optimal_weights, Analysis};
+use crate::estimation::units::DEG;
 
 /// The checkpoint grid, s after the warm-up.
 pub const GRID_S: [f64; 13] = [

@@ -13,10 +13,10 @@ use serde::Serialize;
 
 use super::scenario::{static_runs, step_run, EvalOptions, Scenario};
 use super::{Est, EvalError};
-use crate::allan::{self, Estimate};
-use crate::estimators::FusionSettings;
-use crate::fusion::{Analysis, RateModel};
-use crate::units::DEG_PER_H;
+use crate::daemon::estimators::FusionSettings;
+use crate::estimation::allan::{self, Estimate};
+use crate::estimation::fusion::{Analysis, RateModel};
+use crate::estimation::units::DEG_PER_H;
 
 /// The seed's reported first-level figure, deg/h.
 pub const SEED_TARGET_DEG_H: f64 = 1.07;

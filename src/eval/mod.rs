@@ -4,8 +4,8 @@
 //! (`docs/MODELS.md`, "First level").
 //!
 //! Data path, per sample, no bytes: [`crate::sim::Simulator`] -> `SimStep.sample` wrapped
-//! as an [`crate::frame::RxFrame`] -> [`crate::process::Processor`] (SI, dt, validity; the
-//! descriptor frame first) -> [`crate::estimators::EstimatorBank::step`], beside the
+//! as an [`crate::daemon::frame::RxFrame`] -> [`crate::daemon::front_end::Processor`] (SI, dt, validity; the
+//! descriptor frame first) -> [`crate::daemon::estimators::EstimatorBank::step`], beside the
 //! single-gyro baseline (gyro 0 rotated to body, `SiSample::gyro_body[0]`) and the plain
 //! average (`SiSample::average`); compared with `SimStep.truth.omega_rad_s`.
 //!
@@ -111,13 +111,13 @@ pub enum EvalError {
     #[error("scenario {scenario}: {source}")]
     Fusion {
         scenario: String,
-        source: crate::fusion::FusionError,
+        source: crate::estimation::fusion::FusionError,
     },
     #[error("scenario {scenario}: Allan analysis of {what}: {source}")]
     Allan {
         scenario: String,
         what: String,
-        source: crate::allan::AllanError,
+        source: crate::estimation::allan::AllanError,
     },
     #[error("scenario {scenario}: {message}")]
     Run { scenario: String, message: String },

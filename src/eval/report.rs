@@ -10,9 +10,9 @@ use super::angle::AnglePoint;
 use super::claim::SeedClaim;
 use super::scenario::ScenarioResult;
 use super::{Est, EvalError};
-use crate::allan::{chi2_quantile, Estimate};
+use crate::estimation::allan::{chi2_quantile, Estimate};
+use crate::estimation::units::{DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 use crate::plot::{self, Chart, Series, Style};
-use crate::units::{DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 
 fn est(e: &Estimate) -> String {
     match *e {

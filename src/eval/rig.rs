@@ -11,12 +11,12 @@
 //! That is the model-matched truth of the consistency check.
 
 use super::{Est, EvalError, LowPass, N_EST};
-use crate::config::BoardConfig;
-use crate::estimators::{EstimatorBank, FusionSettings};
-use crate::frame::RxFrame;
-use crate::fusion::Analysis;
-use crate::mounting::{mul_vec, Mat3};
-use crate::process::Processor;
+use crate::daemon::board::BoardConfig;
+use crate::daemon::estimators::{EstimatorBank, FusionSettings};
+use crate::daemon::frame::RxFrame;
+use crate::daemon::front_end::Processor;
+use crate::estimation::fusion::Analysis;
+use crate::estimation::mounting::{mul_vec, Mat3};
 use crate::sim::rng::{stream_id, Stream};
 use crate::sim::{SimModel, Simulator};
 use vgyro_protocol::Frame;

@@ -11,12 +11,13 @@ use super::angle::{AngleGrowth, AngleModel, AngleStats};
 use super::rig::{Rig, Row};
 use super::stats::{self, DriftFit};
 use super::{Est, EvalError, N_EST};
-use crate::allan::{self, chi2_quantile, DevPoint, Estimate};
-use crate::config::{BoardConfig, Config};
-use crate::estimators::FusionSettings;
-use crate::fusion::Analysis;
+use crate::config::Config;
+use crate::daemon::board::BoardConfig;
+use crate::daemon::estimators::FusionSettings;
+use crate::estimation::allan::{self, chi2_quantile, DevPoint, Estimate};
+use crate::estimation::fusion::Analysis;
+use crate::estimation::units::{DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 use crate::sim::{Motion, SimModel, Step};
-use crate::units::{DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 
 /// A loaded scenario.
 #[derive(Clone, Debug)]

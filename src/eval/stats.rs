@@ -11,7 +11,7 @@
 //! `K = sqrt(C)`, standard errors from `(X' W X)^-1` propagated through the square root.
 //! Valid for white + random-walk rate error at tau well above the filter's time constant.
 
-use crate::allan::{self, AllanConfig, Data, DevPoint, ONE_SIGMA};
+use crate::estimation::allan::{self, AllanConfig, Data, DevPoint, ONE_SIGMA};
 
 /// OADEV (octave grid, automatic noise ID, one-sigma bounds) of one rate record.
 pub fn oadev(record: &[f64], tau0: f64) -> Result<Vec<DevPoint>, allan::AllanError> {

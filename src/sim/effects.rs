@@ -42,7 +42,7 @@ use super::params::{AntiAliasParam, LinearAccelParams, OutlierParams, SimParams,
 use super::quat::{self, Mat3, Quat, Vec3};
 use super::rng::Stream;
 use super::vibration::{AntiAlias, Harmonic, VibrationModel};
-use crate::units::{DEG, STANDARD_GRAVITY};
+use crate::estimation::units::{DEG, STANDARD_GRAVITY};
 
 /// Linear acceleration of the platform, SI.
 #[derive(Clone, Debug, PartialEq)]

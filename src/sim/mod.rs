@@ -33,7 +33,11 @@
 //! else the last one repeated. Temperature `T = T0 + A sin(2 pi t / P)`, 0.01 degC/count.
 //!
 //! Random draws come from independent substreams of the seed (`rng.rs`), one per purpose.
+//!
+//! [`board`] is the one part with I/O: the model's frames as a byte stream on a file,
+//! stdout or a pseudo-terminal (`vgyro simulate`, the built-in demo board).
 
+pub mod board;
 mod effects;
 mod model;
 mod motion;

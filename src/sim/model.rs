@@ -1,6 +1,6 @@
 //! Validation of the raw `[simulator]` parameters into a typed [`SimModel`] in SI units.
 //!
-//! Conversions use `crate::units`: N [rad/sqrt(s)] = arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
+//! Conversions use `crate::estimation::units`: N [rad/sqrt(s)] = arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
 //! B [rad/s] = bias_instability_deg_per_h * DEG_PER_H, K [rad/s/sqrt(s)] =
 //! rrw_deg_per_h_per_sqrt_h * DEG_PER_H_PER_SQRT_H, Q [rad] = quantization_arcsec * ARCSEC.
 //!
@@ -16,7 +16,7 @@
 use super::noise::FlickerBank;
 use super::params::{AxisParam, SimParams};
 use super::quat::{self, Mat3, Quat, Vec3};
-use crate::units::{
+use crate::estimation::units::{
     ARCSEC, DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H, STANDARD_GRAVITY,
 };
 use vgyro_protocol::MAX_GYROS;

@@ -24,7 +24,7 @@ use super::model::{axis, err, finite, non_negative, positive, Motion, SimParamEr
 use super::params::MotionParams;
 use super::quat::{self, Quat, Vec3};
 use super::rng::{stream_id, Stream};
-use crate::units::DEG;
+use crate::estimation::units::DEG;
 use std::f64::consts::PI;
 
 /// One sinusoid of the random manoeuvre: amplitude (rad/s), angular frequency (rad/s), phase.

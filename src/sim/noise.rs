@@ -230,7 +230,7 @@ impl ArrayNoise {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::units::BIAS_INSTABILITY_FLOOR;
+    use crate::estimation::units::BIAS_INSTABILITY_FLOOR;
 
     #[test]
     fn gm_avar_series_and_closed_form_agree_at_the_switch() {

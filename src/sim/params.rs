@@ -172,7 +172,7 @@ impl Default for SimParams {
             temperature_period_s: 3600.0,
             accel_noise_ug_per_sqrt_hz: 100.0,
             mag_noise_ut: 0.3,
-            gravity_m_s2: crate::units::STANDARD_GRAVITY,
+            gravity_m_s2: crate::estimation::units::STANDARD_GRAVITY,
             mag_intensity_ut: 50.0,
             mag_dip_deg: 60.0,
             mag_declination_deg: 0.0,

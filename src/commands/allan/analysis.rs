@@ -11,7 +11,7 @@
 
 use std::time::{Duration, Instant};
 
-use vgyro::allan::{
+use vgyro::estimation::allan::{
     compute_threads, fit_noise, ieee952_readoff, AllanConfig, Data, DevPoint, NoiseFit, Readoff,
     StreamingCovariance,
 };
@@ -59,7 +59,7 @@ pub fn analyse_channel(
     data_type: DataType,
     cfg: &AllanConfig,
     threads: usize,
-) -> Result<ChannelResult, vgyro::allan::AllanError> {
+) -> Result<ChannelResult, vgyro::estimation::allan::AllanError> {
     let data = match data_type {
         DataType::Rate => Data::Rate(y),
         DataType::Angle => Data::Angle(y),
@@ -152,7 +152,7 @@ fn rates(y: &[f64], tau0: f64, data_type: DataType) -> Vec<f64> {
 pub fn correlations(
     ch: &Channels,
     data_type: DataType,
-) -> Result<Option<Correlations>, vgyro::allan::AllanError> {
+) -> Result<Option<Correlations>, vgyro::estimation::allan::AllanError> {
     let mut gyros: Vec<usize> = ch.gyro.clone();
     gyros.sort_unstable();
     gyros.dedup();

@@ -1,6 +1,6 @@
 //! Inputs of `vgyro allan`: column files (CSV or whitespace separated, optionally
 //! gzipped), raw little-endian f64 files, and board dumps decoded with the protocol crate
-//! and converted to SI by [`vgyro::process::Processor`].
+//! and converted to SI by [`vgyro::daemon::front_end::Processor`].
 //!
 //! Every reader returns [`Channels`]: equal-length rate (or angle) series, one per
 //! channel, with the sample period. A row with a bad value (unparsable, missing, NaN or
@@ -16,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use vgyro::frame::RxFrame;
-use vgyro::process::Processor;
+use vgyro::daemon::frame::RxFrame;
+use vgyro::daemon::front_end::Processor;
 use vgyro_protocol::Decoder;
 
 mod parallel;

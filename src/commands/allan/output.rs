@@ -5,8 +5,8 @@
 
 use serde_json::{json, Value};
 
-use vgyro::allan::{Estimate, NoiseParams};
-use vgyro::units;
+use vgyro::estimation::allan::{Estimate, NoiseParams};
+use vgyro::estimation::units;
 
 use super::analysis::ChannelResult;
 

@@ -11,9 +11,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use vgyro::allan::{Estimate, NoiseFit};
+use vgyro::estimation::allan::{Estimate, NoiseFit};
+use vgyro::estimation::units;
 use vgyro::plot::{Chart, Series, Style};
-use vgyro::units;
 
 use super::analysis::{ChannelResult, Correlations};
 use super::input::Channels;

@@ -1,0 +1,115 @@
+//! `vgyro record`: the raw bytes of a port, exactly as they came off the wire, into a dump
+//! file (through the capture writer), with the same reconnecting reader as `vgyro run`.
+//! The bytes are also decoded on the side so the user sees at the end what was captured.
+
+use std::path::Path;
+use std::time::Duration;
+use vgyro::daemon::capture::{self, CaptureTx};
+use vgyro::daemon::source::serial::SerialConfig;
+use vgyro::daemon::source::serial::{read_port, ByteSink};
+use vgyro_protocol::{Decoder, Stats};
+
+struct RecordSink {
+    capture: CaptureTx,
+    decoder: Decoder,
+    disconnects: u64,
+}
+
+impl ByteSink for RecordSink {
+    fn bytes(&mut self, bytes: &[u8], _host_ns: u64) {
+        self.capture.write(bytes);
+        let mut rest = bytes;
+        loop {
+            let (out, r) = self.decoder.feed(rest);
+            rest = r;
+            if rest.is_empty() && out.is_none() {
+                break;
+            }
+        }
+    }
+    fn disconnected(&mut self) {
+        self.disconnects += 1;
+    }
+}
+
+/// What a recording holds.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct RecordSummary {
+    pub bytes_written: u64,
+    pub decoder: DecoderCounts,
+    pub disconnects: u64,
+}
+
+/// The decoder's counts of the recorded bytes.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct DecoderCounts {
+    pub frames: u64,
+    pub samples: u64,
+    pub crc_errors: u64,
+    pub garbage_bytes: u64,
+    pub seq_gaps: u64,
+}
+
+impl From<Stats> for DecoderCounts {
+    fn from(s: Stats) -> Self {
+        DecoderCounts {
+            frames: s.frames,
+            samples: s.samples,
+            crc_errors: s.crc_errors,
+            garbage_bytes: s.garbage_bytes,
+            seq_gaps: s.seq_gaps,
+        }
+    }
+}
+
+/// Records `port` into `out` until SIGINT/SIGTERM or `duration`.
+pub fn record(
+    port: &SerialConfig,
+    out: &Path,
+    duration: Option<Duration>,
+    overwrite: bool,
+) -> Result<RecordSummary, vgyro::daemon::pipeline::PipelineError> {
+    let (tx, writer) = capture::start(out, overwrite)?;
+    let mut sink = RecordSink {
+        capture: tx,
+        decoder: Decoder::new(),
+        disconnects: 0,
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let port = port.clone();
+    rt.block_on(async {
+        let reader = read_port(port, stop_rx, &mut sink);
+        tokio::pin!(reader);
+        tokio::select! {
+            _ = &mut reader => {}
+            _ = vgyro::daemon::pipeline::wait_for_stop(duration) => {
+                let _ = stop_tx.send(true);
+                reader.await;
+            }
+        }
+    });
+    let stats = *sink.decoder.stats();
+    let disconnects = sink.disconnects;
+    drop(sink);
+    let c = writer.join().map_err(|_| {
+        vgyro::daemon::pipeline::PipelineError::Setup("capture thread panicked".into())
+    })?;
+    // A recording is the whole point of `vgyro record`: a write that failed fails it
+    // (what was written before stays in the file).
+    if let Some(e) = c.error {
+        return Err(std::io::Error::other(format!(
+            "{e} ({} bytes written, {} not)",
+            c.bytes, c.dropped_bytes
+        ))
+        .into());
+    }
+    let bytes_written = c.bytes;
+    Ok(RecordSummary {
+        bytes_written,
+        decoder: stats.into(),
+        disconnects,
+    })
+}

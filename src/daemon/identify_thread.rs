@@ -1,0 +1,288 @@
+//! The filter thread's side of online noise identification ([`crate::estimation::online`]).
+//!
+//! Once per board second the filter thread pushes the decimated means into
+//! [`OnlineNoise`] (tens of microseconds even for 16 gyros). The fit itself is slow (a
+//! weighted least-squares per gyro and axis, up to a second for 16 gyros), so it never
+//! runs on the filter thread: every `retune_period_s` a copy of the accumulators goes to
+//! the `vgyro-identify` thread through a one-slot channel (skipped while the previous
+//! fit is still running), and the result comes back through another. The filter thread
+//! polls for it without waiting, logs the estimates, and, when `[fusion]
+//! retune_from_online` is on, retunes the estimators with the guarded new noise model.
+//!
+//! A replay must give the same output every time, so there (`deterministic`) a fit
+//! submitted at board second S is waited for at second S + 1 and applied then, whatever
+//! the speed of the machine; live, it is applied whenever it is ready.
+
+use crate::daemon::front_end::SecondStats;
+use crate::estimation::fusion::ArrayNoise;
+use crate::estimation::online::{
+    NoiseEstimate, OnlineNoise, OnlineSettings, RetuneEvent, SecondInput,
+};
+use crossbeam_channel::{bounded, Receiver, Sender, TryRecvError, TrySendError};
+use std::thread::JoinHandle;
+
+struct Job {
+    online: OnlineNoise,
+    current: Option<ArrayNoise>,
+}
+
+/// What one fit produced.
+pub struct FitResult {
+    pub estimate: Option<NoiseEstimate>,
+    /// The guarded new noise model, when a retune was due and possible.
+    pub retuned: Option<ArrayNoise>,
+    pub event: Option<RetuneEvent>,
+    /// Each gyro axis's Allan deviation from the accumulators the fit used (telemetry).
+    pub curves: Vec<crate::outputs::telemetry::AllanCurve>,
+}
+
+/// Online identification of one board.
+pub struct Identifier {
+    online: OnlineNoise,
+    period_s: u32,
+    since_fit: u32,
+    busy: bool,
+    jobs: Option<Sender<Job>>,
+    results: Receiver<FitResult>,
+    worker: Option<JoinHandle<()>>,
+    /// Fits done.
+    pub fits: u64,
+    deterministic: bool,
+    ready: Option<FitResult>,
+}
+
+impl Identifier {
+    /// Starts identification for `n` gyros (and its fitting thread).
+    pub fn new(
+        n: usize,
+        settings: OnlineSettings,
+        deterministic: bool,
+    ) -> Result<Identifier, String> {
+        let online = OnlineNoise::new(n, settings).map_err(|e| e.to_string())?;
+        let (jtx, jrx) = bounded::<Job>(1);
+        let (rtx, rrx) = bounded::<FitResult>(1);
+        let worker = std::thread::Builder::new()
+            .name("vgyro-identify".into())
+            .spawn(move || {
+                for mut job in jrx.iter() {
+                    let estimate = job.online.estimate();
+                    let retuned = job.current.as_ref().and_then(|c| job.online.retune(c));
+                    let event = retuned
+                        .as_ref()
+                        .and_then(|_| job.online.last_event().cloned());
+                    let res = FitResult {
+                        estimate,
+                        retuned,
+                        event,
+                        curves: allan_curves(&job.online),
+                    };
+                    if rtx.send(res).is_err() {
+                        break;
+                    }
+                }
+            })
+            .map_err(|e| e.to_string())?;
+        Ok(Identifier {
+            online,
+            period_s: settings.retune_period_s.max(1),
+            since_fit: 0,
+            busy: false,
+            jobs: Some(jtx),
+            results: rrx,
+            worker: Some(worker),
+            fits: 0,
+            deterministic,
+            ready: None,
+        })
+    }
+
+    /// Stationary seconds accepted so far.
+    pub fn stationary_s(&self) -> usize {
+        self.online.stationary_s()
+    }
+
+    /// Feeds one board second; `rate_mean` is the body rate over it (fused, else the
+    /// average). `current` is the noise model in force, for the guarded retune. A fit is
+    /// started when one is due and none is running.
+    pub fn push_second(
+        &mut self,
+        s: &SecondStats,
+        rate_mean: [f64; 3],
+        current: Option<&ArrayNoise>,
+    ) {
+        let n = s.n_gyros.min(self.online.n_gyros());
+        let mut valid = [false; vgyro_protocol::MAX_GYROS];
+        for (i, v) in valid.iter_mut().enumerate().take(n) {
+            *v = s.gyro_mean[i].iter().all(|x| x.is_finite());
+        }
+        // A gyro that was excluded for part of the second has a mean of fewer samples:
+        // the whole second is then not used (the counts must be equal across gyros).
+        // A second that opens a segment after a board reset is not continuous with the
+        // one before (new turn-on biases): it closes the Allan run.
+        if s.invalid_gyro_samples > 0 || s.board_reset {
+            valid.iter_mut().for_each(|v| *v = false);
+        }
+        let input = SecondInput {
+            gyro_mean: &s.gyro_mean[..n],
+            valid: &valid[..n],
+            accel_mean: s.accel_mean,
+            accel_std: s.accel_std,
+            rate_mean,
+        };
+        if self.deterministic && self.busy {
+            if let Ok(r) = self.results.recv() {
+                self.ready = Some(r);
+            }
+            self.busy = false;
+            self.fits += 1;
+        }
+        if self.online.push_second(&input).is_err() {
+            return;
+        }
+        self.since_fit += 1;
+        if self.since_fit >= self.period_s
+            && !self.busy
+            && self.online.stationary_s() >= self.online.settings().min_stationary_s as usize
+        {
+            if let Some(tx) = &self.jobs {
+                match tx.try_send(Job {
+                    online: self.online.clone(),
+                    current: current.cloned(),
+                }) {
+                    Ok(()) => {
+                        self.busy = true;
+                        self.since_fit = 0;
+                    }
+                    Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {}
+                }
+            }
+        }
+    }
+
+    /// A finished fit, if one is waiting (never blocks).
+    pub fn poll(&mut self) -> Option<FitResult> {
+        if self.deterministic {
+            return self.ready.take();
+        }
+        match self.results.try_recv() {
+            Ok(r) => {
+                self.busy = false;
+                self.fits += 1;
+                Some(r)
+            }
+            Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => None,
+        }
+    }
+
+    /// Waits for a running fit (end of a replay), then stops the fitting thread.
+    pub fn finish(&mut self) -> Option<FitResult> {
+        let last = if let Some(r) = self.ready.take() {
+            Some(r)
+        } else if self.busy {
+            self.results.recv().ok().inspect(|_| {
+                self.busy = false;
+                self.fits += 1;
+            })
+        } else {
+            None
+        };
+        self.jobs = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+        last
+    }
+}
+
+impl Drop for Identifier {
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
+
+/// The auto Allan deviations of every gyro and axis (tau0 = 1 s), at the cluster sizes
+/// with at least one term.
+fn allan_curves(
+    online: &crate::estimation::online::OnlineNoise,
+) -> Vec<crate::outputs::telemetry::AllanCurve> {
+    let ms = online.cluster_sizes();
+    let mut out = Vec::new();
+    for gyro in 0..online.n_gyros() {
+        for axis in 0..3 {
+            let mut c = crate::outputs::telemetry::AllanCurve {
+                gyro,
+                axis,
+                taus_s: Vec::new(),
+                adev_rad_s: Vec::new(),
+            };
+            for (idx, &m) in ms.iter().enumerate() {
+                if let Some((avar, terms)) = online.avar(axis, idx, gyro, gyro) {
+                    if terms > 0 && avar.is_finite() && avar >= 0.0 {
+                        c.taus_s.push(m as f64);
+                        c.adev_rad_s.push(avar.sqrt());
+                    }
+                }
+            }
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Logs a fit: per-gyro ARW, bias instability, RRW in datasheet units, the correlations.
+pub fn log_fit(source: usize, r: &FitResult) {
+    use crate::estimation::units::{DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
+    if let Some(e) = &r.estimate {
+        for (i, g) in e.gyros.iter().enumerate() {
+            let p = &g.pooled;
+            tracing::info!(
+                source,
+                gyro = i,
+                arw_deg_per_sqrt_h = format_args!("{}", fmt_est(&p.arw, DEG_PER_SQRT_H)),
+                bias_instability_deg_per_h =
+                    format_args!("{}", fmt_est(&p.bias_instability, DEG_PER_H)),
+                rrw_deg_per_h_per_sqrt_h =
+                    format_args!("{}", fmt_est(&p.rrw, DEG_PER_H_PER_SQRT_H)),
+                stationary_s = e.stationary_s,
+                "online noise estimate"
+            );
+        }
+        let n = e.gyros.len();
+        let mean_off = |m: &[f64]| {
+            let mut s = 0.0;
+            let mut k = 0;
+            for i in 0..n {
+                for j in 0..n {
+                    if i != j {
+                        s += m[i * n + j];
+                        k += 1;
+                    }
+                }
+            }
+            if k == 0 {
+                0.0
+            } else {
+                s / k as f64
+            }
+        };
+        tracing::info!(
+            source,
+            rho_n_mean = format_args!("{:.3}", mean_off(&e.rho_n)),
+            rho_b_mean = format_args!("{:.3}", mean_off(&e.rho_b)),
+            runs = e.runs,
+            "online correlation estimate"
+        );
+    }
+}
+
+fn fmt_est(e: &crate::estimation::allan::Estimate, unit: f64) -> String {
+    match e {
+        crate::estimation::allan::Estimate::Estimate { value, sigma } => {
+            format!("{:.4}+-{:.4}", value / unit, sigma / unit)
+        }
+        crate::estimation::allan::Estimate::UpperBound(b) => format!("<{:.4}", b / unit),
+    }
+}

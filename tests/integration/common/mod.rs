@@ -1,0 +1,26 @@
+//! What several test modules need: scratch directories, free ports, the thread-counted
+//! allocator, and the Rerun tools ([`rerun_tools`]).
+
+pub mod alloc;
+pub mod rerun_tools;
+
+use std::path::PathBuf;
+
+/// A fresh, empty scratch directory `vgyro-<area>-<name>-<pid>` under the system's temp
+/// dir (removed first if an earlier run left it). `area` keeps the modules apart: all
+/// tests share one process.
+pub fn tmpdir(area: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vgyro-{area}-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{}: {e}", d.display()));
+    d
+}
+
+/// A port on loopback that nobody was bound to a moment ago (TCP and UDP share the
+/// ephemeral range; the listener is dropped before the port is handed out).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or_else(|e| panic!("no free port on 127.0.0.1: {e}"))
+}

@@ -4,9 +4,9 @@
 //! Scenarios (`config/attitude/`): the consumer-grade array (N = 4, ARW 0.3 deg/sqrt(h),
 //! bias instability 10 deg/h) static, under a random manoeuvre, and with disturbances
 //! (accelerometer bursts, a magnetic anomaly); the seed paper's array (N = 3, 35 deg/h)
-//! static. Pipeline and error measures: `tests/attitude_eval/harness.rs`; Madgwick,
+//! static. Pipeline and error measures: `tests/integration/attitude_eval/harness.rs`; Madgwick,
 //! Mahony (`ahrs` 0.7) and Fusion (`imu-fusion` 0.2.6), their frame conversion and gain
-//! search: `tests/attitude_eval/baselines.rs`. Baseline gains are tuned on seed 101 and
+//! search: `tests/integration/attitude_eval/baselines.rs`. Baseline gains are tuned on seed 101 and
 //! evaluated on seeds 1..=3. The corrected rate's drift: the overlapping Allan deviation of
 //! `(u - omega_true)` with `u = omega_vg - b_hat` against `(omega_vg - omega_true)`, pooled
 //! over the three axes (AVAR averaged), on a one-hour static run.

@@ -1,4 +1,4 @@
-//! The properties the fuzz targets check, shared with `tests/fuzz_corpus.rs`, which
+//! The properties the fuzz targets check, shared with `tests/integration/fuzz_corpus.rs`, which
 //! replays every file of `fuzz/corpus/` through them on stable in CI (so an input that
 //! once failed stays fixed). Each function takes arbitrary bytes and panics on a
 //! violation.

@@ -7,22 +7,7 @@ use vgyro::estimation::allan::{
     StreamingAllan, StreamingCovariance, TauGrid,
 };
 use vgyro::estimation::units;
-
-/// xorshift64* uniform in (0, 1) and Box–Muller normals (seeded, reproducible).
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u, v) = (self.uniform(), self.uniform());
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-    }
-}
+use vgyro::sim::rng::Stream;
 
 fn rel(a: f64, b: f64) -> f64 {
     ((a - b) / b).abs()
@@ -126,7 +111,7 @@ fn constant_gives_zero_and_ramp_gives_r_tau_over_sqrt2() {
 #[test]
 fn white_rate_noise_follows_n_over_sqrt_tau() {
     let (n_arw, dt): (f64, f64) = (2.0e-3, 0.005);
-    let mut rng = Rng(7);
+    let mut rng = Stream::new(7, 0);
     let y: Vec<f64> = (0..200_000)
         .map(|_| n_arw / dt.sqrt() * rng.normal())
         .collect();
@@ -156,7 +141,7 @@ fn white_rate_noise_follows_n_over_sqrt_tau() {
 #[test]
 fn random_walk_rate_follows_k_sqrt_tau_over_3() {
     let (k_rrw, dt): (f64, f64) = (1.0e-4, 0.01);
-    let mut rng = Rng(11);
+    let mut rng = Stream::new(11, 0);
     let mut b = 0.0;
     let y: Vec<f64> = (0..200_000)
         .map(|_| {
@@ -181,7 +166,7 @@ fn random_walk_rate_follows_k_sqrt_tau_over_3() {
 }
 
 fn gyro_series(n: usize, seed: u64, dt: f64, n_arw: f64, k_rrw: f64, bias: f64) -> Vec<f64> {
-    let mut rng = Rng(seed);
+    let mut rng = Stream::new(seed, 0);
     let mut b = bias;
     (0..n)
         .map(|_| {
@@ -287,7 +272,7 @@ fn correlation_recovers_rho_n_and_rho_b() {
     let (rho_n, rho_b): (f64, f64) = (0.3, 0.8);
     let (dt, n_arw, k_rrw): (f64, f64, f64) = (0.01, 1e-3, 1e-3 * 3f64.sqrt() / 0.5); // crossover tau 0.5 s
     let n = 400_000;
-    let mut rng = Rng(99);
+    let mut rng = Stream::new(99, 0);
     let (mut b1, mut b2) = (0.0, 0.0);
     let ms = [1, 4000];
     let mut cov = StreamingCovariance::new(2, dt, &ms).unwrap();
@@ -373,7 +358,7 @@ fn timing_covariance_48_channels_10_taus() {
     let mut axes: Vec<StreamingCovariance> = (0..3)
         .map(|_| StreamingCovariance::new(16, 1.0, &ms).unwrap())
         .collect();
-    let mut rng = Rng(1);
+    let mut rng = Stream::new(1, 0);
     let samples: Vec<Vec<f64>> = (0..4096)
         .map(|_| (0..16).map(|_| rng.normal()).collect())
         .collect();
@@ -424,7 +409,7 @@ fn ill_conditioned_rate_falls_back_to_the_compensated_angle() {
     // closed form AVAR = R^2 tau^2 / 2 + sigma^2 tau0 / tau at long tau.
     let (dt, r, sigma) = (0.01, 0.5, 1e-6);
     let n = 200_000;
-    let mut rng = Rng(41);
+    let mut rng = Stream::new(41, 0);
     let y: Vec<f64> = (0..n)
         .map(|k| r * k as f64 * dt + sigma * rng.normal())
         .collect();

@@ -236,7 +236,7 @@ save = "{rrd}"
     let mut silent_until: Option<Instant> = None;
     let mut guard_after: Option<Instant> = None;
     let mut rss: Vec<(f64, u64)> = Vec::new();
-    let mut rng: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut rng = vgyro::sim::rng::Stream::new(0x9E37_79B9_7F4A_7C15, 0);
     let mut bytes = Vec::new();
     let at = |k: u32, every: f64| Duration::from_secs_f64(every * f64::from(k));
     while t0.elapsed().as_secs_f64() < total_s {
@@ -316,10 +316,7 @@ save = "{rrd}"
             if plugged && el >= at(bursts + 1, noise_every) + Duration::from_secs(7) {
                 let mut noise = [0u8; 64];
                 for b in noise.iter_mut() {
-                    rng ^= rng << 13;
-                    rng ^= rng >> 7;
-                    rng ^= rng << 17;
-                    *b = rng as u8;
+                    *b = rng.next_u64() as u8;
                 }
                 if pty.write(&noise, false) {
                     bursts += 1;

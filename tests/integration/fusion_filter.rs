@@ -6,6 +6,7 @@
 use std::f64::consts::PI;
 
 use crate::common::alloc;
+use vgyro::sim::rng::Stream;
 
 use vgyro::estimation::fusion::matrix::Mat;
 use vgyro::estimation::fusion::{
@@ -13,47 +14,15 @@ use vgyro::estimation::fusion::{
     FilterInit, FixedCombination, RateModel, StackedFilter, VirtualGyro, Weighting,
 };
 
-// ---------------------------------------------------------------- seeded PRNG
+// ---------------------------------------------------------------- seeded noise
 
-/// SplitMix64 with Box-Muller normals: the tests' own generator.
-struct Rng {
-    s: u64,
-    spare: Option<f64>,
-}
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Self {
-            s: seed ^ 0x9E37_79B9_7F4A_7C15,
-            spare: None,
-        }
-    }
-    fn u64(&mut self) -> u64 {
-        self.s = self.s.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.s;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        ((self.u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        if let Some(v) = self.spare.take() {
-            return v;
-        }
-        let (u1, u2) = (self.uniform(), self.uniform());
-        let r = (-2.0 * u1.ln()).sqrt();
-        self.spare = Some(r * (2.0 * PI * u2).sin());
-        r * (2.0 * PI * u2).cos()
-    }
-    /// `L e` with `L` lower-triangular (row-major n x n).
-    fn correlated(&mut self, l: &Mat, out: &mut [f64]) {
-        let n = out.len();
-        let e: Vec<f64> = (0..n).map(|_| self.normal()).collect();
-        for i in 0..n {
-            out[i] = (0..=i).map(|j| l[(i, j)] * e[j]).sum();
-        }
+/// `L e` with `L` lower-triangular (row-major n x n) and `e` standard normal from `rng`
+/// (the project's one seeded generator, `sim::rng`).
+fn correlated(rng: &mut Stream, l: &Mat, out: &mut [f64]) {
+    let n = out.len();
+    let e: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+    for i in 0..n {
+        out[i] = (0..=i).map(|j| l[(i, j)] * e[j]).sum();
     }
 }
 
@@ -301,7 +270,7 @@ fn olc_weights_match_hand_computation() {
 
 // ---------------------------------------------------------------- stacked vs aligned
 
-fn random_samples(rng: &mut Rng, n: usize, k: usize) -> Vec<Vec<[f64; 3]>> {
+fn random_samples(rng: &mut Stream, n: usize, k: usize) -> Vec<Vec<[f64; 3]>> {
     (0..k)
         .map(|t| {
             (0..n)
@@ -320,7 +289,7 @@ fn stacked_equals_aligned_when_mounting_is_identity() {
     let init = FilterInit::default();
     let mut al = AlignedFilter::new(&noise, 0.05, 0.005, &init).unwrap();
     let mut st = StackedFilter::new(&noise, &[EYE; 4], 0.05, 0.005, &init).unwrap();
-    let mut rng = Rng::new(7);
+    let mut rng = Stream::new(7, 0);
     let ys = random_samples(&mut rng, 4, 600);
     for (t, y) in ys.iter().enumerate() {
         let mut valid = [[true; 3]; 4];
@@ -367,7 +336,7 @@ fn inverted_gyro_is_equivalent_to_sign_flipped_aligned_data() {
     let mut st = StackedFilter::new(&noise, &[EYE, inv, EYE], q, 0.005, &init).unwrap();
     let axis = |nz: &ArrayNoise| AxisFilter::new(nz, q, 0.005, &init).unwrap();
     let mut al = AlignedFilter::from_axes([axis(&flipped), axis(&flipped), axis(&noise)]).unwrap();
-    let mut rng = Rng::new(11);
+    let mut rng = Stream::new(11, 0);
     let truth = [0.3, -0.2, 0.1];
     for _ in 0..2000 {
         let y: Vec<[f64; 3]> = (0..3)
@@ -404,7 +373,7 @@ fn nan_channel_is_masked_like_a_smaller_array() {
     let init = FilterInit::default();
     let mut f3 = AxisFilter::new(&full, 0.05, 0.005, &init).unwrap();
     let mut f2 = AxisFilter::new(&sub, 0.05, 0.005, &init).unwrap();
-    let mut rng = Rng::new(3);
+    let mut rng = Stream::new(3, 0);
     for _ in 0..1000 {
         let (y0, y1) = (0.2 + 0.01 * rng.normal(), 0.25 + 0.01 * rng.normal());
         let (w3, s3) = f3.step(0.005, &[y0, y1, f64::NAN], &[true; 3]).unwrap();
@@ -601,18 +570,18 @@ fn monte_carlo_error_variance_follows_p_omega() {
     let mut nv = vec![0.0; n];
     let mut wv = vec![0.0; n];
     for seed in 0..seeds {
-        let mut rng = Rng::new(1000 + seed);
+        let mut rng = Stream::new(1000 + seed, 0);
         let mut b: Vec<f64> = (0..n).map(|_| init.bias_std * rng.normal()).collect();
         let mut w = init.rate_std * rng.normal();
         let mut f = AxisFilter::new(&noise, q_omega, dt, &init).unwrap();
         let mut y = vec![0.0; n];
         for k in 0..steps {
-            rng.correlated(&l_q, &mut wv);
+            correlated(&mut rng, &l_q, &mut wv);
             for i in 0..n {
                 b[i] += wv[i];
             }
             w += (q_omega * dt).sqrt() * rng.normal();
-            rng.correlated(&l_r, &mut nv);
+            correlated(&mut rng, &l_r, &mut nv);
             for i in 0..n {
                 y[i] = w + b[i] + nv[i];
             }
@@ -754,7 +723,7 @@ fn stacked_general_mounting_equals_dense_block_kalman() {
         x: vec![0.0; ns],
         p: p0,
     };
-    let mut rng = Rng::new(23);
+    let mut rng = Stream::new(23, 0);
     let ys = random_samples(&mut rng, n, 400);
     let mut max_rel_p: f64 = 0.0;
     for (t, y) in ys.iter().enumerate() {

@@ -1098,7 +1098,7 @@ fn arw(v: &Value) -> Vec<f64> {
 }
 
 /// The 10 static Xsens DOT units imported into one dump: `vgyro allan` on the dump gives
-/// each unit the ARW that `vgyro allan` finds on its CSV file (as tests/ansfl.rs does).
+/// each unit the ARW that `vgyro allan` finds on its CSV file (as tests/integration/ansfl.rs does).
 #[test]
 fn xsens_static_array_imported_keeps_each_units_arw() {
     let Some(dir) = data_dir("ansfl_xsens_dot_array", "x_stat_1.csv.gz") else {

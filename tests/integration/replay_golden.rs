@@ -1,7 +1,11 @@
 //! Replay goldens: each checked-in dump in `tests/data/` is fed through the whole pipeline
 //! (decoder -> ring -> filter thread -> output thread) whole, one byte at a time and in
 //! seeded random chunks; the CSVs must be identical to each other and to the golden file
-//! in `tests/golden/`. `VGYRO_BLESS=1` rewrites the goldens (see tests/data/README.md).
+//! in `tests/golden/`. Beside each full golden, `<name>.summary.txt` holds one line per
+//! column (mean, RMS, min, max to 4 significant digits, or the counts of each value of a
+//! flag column): when a change moves the output on purpose, the diff of that file says
+//! which columns moved and by how much, where the full CSV's diff is unreadable. It is
+//! checked first. `VGYRO_BLESS=1` rewrites both (see tests/data/README.md).
 //!
 //! Corrupted copies of the dumps (bit flips, garbage, truncation) must replay without a
 //! panic, count what they rejected, and lose no frame that corruption did not touch.
@@ -41,6 +45,58 @@ fn replay_csv(cfg: &Config, dump: &Path, chunking: Chunking, out: &Path) -> Stri
     assert_eq!(s.filter.output_drops, 0);
     assert_eq!(s.filter.ring_drops, vec![0]);
     std::fs::read_to_string(out).unwrap()
+}
+
+/// One line per column of a replay CSV: `name: mean .. rms .. min .. max` of its numbers
+/// (4 significant digits; `n/a` for a column with no finite value) or, for a column of
+/// integers or booleans with at most 16 distinct values, each value with its count.
+fn summary(csv: &str) -> String {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let mut out = format!("rows: {}\n", rows.len());
+    for (j, name) in header.iter().enumerate() {
+        let cells: Vec<&str> = rows
+            .iter()
+            .map(|r| r.get(j).copied().unwrap_or(""))
+            .collect();
+        let mut distinct: Vec<&str> = cells.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        let discrete = cells.iter().all(|c| !c.contains('.') && !c.contains('e'));
+        if discrete && distinct.len() <= 16 {
+            let counts: Vec<String> = distinct
+                .iter()
+                .map(|v| format!("{v} x{}", cells.iter().filter(|c| *c == v).count()))
+                .collect();
+            out += &format!("{name}: {}\n", counts.join(", "));
+            continue;
+        }
+        let x: Vec<f64> = cells
+            .iter()
+            .filter_map(|c| c.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .collect();
+        if x.is_empty() {
+            out += &format!("{name}: n/a\n");
+            continue;
+        }
+        let n = x.len() as f64;
+        let mean = x.iter().sum::<f64>() / n;
+        let rms = (x.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+        let min = x.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let nan = cells.len() - x.len();
+        out += &format!(
+            "{name}: mean {mean:.3e} rms {rms:.3e} min {min:.3e} max {max:.3e}{}\n",
+            if nan > 0 {
+                format!(" ({nan} not finite)")
+            } else {
+                String::new()
+            }
+        );
+    }
+    out
 }
 
 fn sha256_of(path: &Path) -> String {
@@ -109,11 +165,32 @@ fn replay_matches_golden_whatever_the_chunking() {
         assert!(whole == bytewise, "{name}: byte-by-byte replay differs");
         assert!(whole == random, "{name}: random-chunk replay differs");
         let golden = root().join(format!("tests/golden/{name}.csv"));
+        let golden_summary = root().join(format!("tests/golden/{name}.summary.txt"));
         if bless {
             std::fs::write(&golden, &whole).unwrap();
-            eprintln!("blessed {}", golden.display());
+            std::fs::write(&golden_summary, summary(&whole)).unwrap();
+            eprintln!("blessed {} and its summary", golden.display());
             continue;
         }
+        let want_summary = std::fs::read_to_string(&golden_summary).unwrap_or_else(|e| {
+            panic!(
+                "{}: {e} (bless with VGYRO_BLESS=1)",
+                golden_summary.display()
+            )
+        });
+        let now_summary = summary(&whole);
+        let moved: Vec<String> = want_summary
+            .lines()
+            .zip(now_summary.lines())
+            .filter(|(a, b)| a != b)
+            .map(|(a, b)| format!(" golden: {a}\n    now: {b}"))
+            .collect();
+        assert!(
+            moved.is_empty() && want_summary.lines().count() == now_summary.lines().count(),
+            "{name}: the replay's columns moved against {}:\n{}",
+            golden_summary.display(),
+            moved.join("\n")
+        );
         let want = std::fs::read_to_string(&golden)
             .unwrap_or_else(|e| panic!("{}: {e} (bless with VGYRO_BLESS=1)", golden.display()));
         if want != whole {
@@ -151,13 +228,8 @@ fn golden_rows_cover_every_sample_with_the_expected_columns() {
 
 /// Deterministic corruption of a dump: flips, garbage runs, a deleted run, a truncated tail.
 fn corrupt(bytes: &[u8], seed: u64) -> (Vec<u8>, usize) {
-    let mut x = seed | 1;
-    let mut next = || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
+    let mut rng = vgyro::sim::rng::Stream::new(seed, 0);
+    let mut next = || rng.next_u64();
     let mut v = bytes.to_vec();
     let mut touched = 0;
     for _ in 0..20 {

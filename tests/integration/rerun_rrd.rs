@@ -2,7 +2,7 @@
 //! (tests/rerun/check_rrd.py): entity paths, row counts, values against the replay CSV of
 //! the same run, both timelines, the blueprint; and `rerun rrd verify` on the file.
 //! The Python and CLI checks need the tools that `.ci/run` installs (see
-//! tests/support/rerun_tools.rs); the replay itself and the file's framing are checked
+//! tests/integration/common/rerun_tools.rs); the replay itself and the file's framing are checked
 //! everywhere.
 
 use crate::common;

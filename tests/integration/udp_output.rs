@@ -1,7 +1,7 @@
 //! UDP output: the binary format byte for byte (offsets from `protocol/SPEC.md`, values
 //! computed by hand), the JSON form as PlotJuggler and ROS read it, the UDP output on
 //! loopback (two destinations, batching, reload, send errors counted and logged once per
-//! burst; inside the filter thread: tests/filter_outputs.rs),
+//! burst; inside the filter thread: tests/integration/filter_outputs.rs),
 //! `vgyro listen` and the Python example decoding real datagrams, and the systemd unit.
 
 use std::io::{BufRead, BufReader};

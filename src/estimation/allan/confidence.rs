@@ -492,7 +492,7 @@ mod tests {
     #[test]
     fn greenhall_white_fm_tends_to_the_simple_formula() {
         // For white FM, overlapped Allan, the simple approximation is within ~10 % of
-        // Greenhall (the exact EDF; checked against Stable32 in tests/stable32.rs).
+        // Greenhall (the exact EDF; checked against Stable32 in tests/integration/stable32.rs).
         let g = edf_greenhall(0, 2, 8, 10_001, true, false).unwrap();
         let s = edf_simple(10_001, 8, 0).unwrap();
         assert!(rel(g, s) < 0.12, "{g} vs {s}");

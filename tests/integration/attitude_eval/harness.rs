@@ -1,5 +1,5 @@
 //! The attitude evaluation's pipeline and error measures, shared by
-//! `tests/attitude_eval.rs` and `examples/attitude_eval.rs` (included with `#[path]`).
+//! `tests/integration/attitude_eval.rs` and `examples/attitude_eval.rs` (included with `#[path]`).
 //!
 //! Per sample, in-process, no bytes: [`Simulator`] -> its raw-count sample wrapped as an
 //! [`RxFrame`] -> [`Processor`] (the descriptor frame first) -> [`EstimatorBank`] (the first

@@ -62,6 +62,9 @@ enum Cmd {
         /// Also save the Rerun recording to this .rrd file (beside any `[rerun]` sinks).
         #[arg(long, value_name = "OUT.rrd")]
         rrd: Option<PathBuf>,
+        /// Record the estimates to this MCAP file (ROS 2 profile; overrides `[mcap] path`).
+        #[arg(long, value_name = "OUT.mcap")]
+        mcap: Option<PathBuf>,
         /// Show the live view: alone, spawn the Rerun viewer (`rerun` on PATH, pip install
         /// rerun-sdk==0.36.3); with a URL (rerun+http://HOST:PORT/proxy), stream to that
         /// viewer. Beside any `[rerun]` sinks.
@@ -141,6 +144,9 @@ enum Cmd {
         /// Also save the Rerun recording to this .rrd file (beside any `[rerun]` sinks).
         #[arg(long, value_name = "OUT.rrd")]
         rrd: Option<PathBuf>,
+        /// Record the estimates to this MCAP file (ROS 2 profile; overrides `[mcap] path`).
+        #[arg(long, value_name = "OUT.mcap")]
+        mcap: Option<PathBuf>,
         /// Show the live view: alone, spawn the Rerun viewer (`rerun` on PATH, pip install
         /// rerun-sdk==0.36.3); with a URL (rerun+http://HOST:PORT/proxy), stream to that
         /// viewer. Beside any `[rerun]` sinks.
@@ -317,6 +323,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             sim_unplug_for_s,
             udp,
             rrd,
+            mcap,
             viewer,
         } => {
             let cfg = Config::load(&config)?;
@@ -329,6 +336,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                     udp: udp.config()?,
                     rrd,
                     viewer: viewer_arg(viewer.as_deref())?,
+                    mcap,
                 },
                 capture,
                 overwrite_capture: force,
@@ -480,6 +488,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             json,
             udp,
             rrd,
+            mcap,
             viewer,
         } => {
             let cfg = Config::load(&config)?;
@@ -496,6 +505,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                     udp: udp.config()?,
                     rrd,
                     viewer: viewer_arg(viewer.as_deref())?,
+                    mcap,
                 },
             )?;
             let wall = t0.elapsed().as_secs_f64();

@@ -379,6 +379,7 @@ fn bench_replay() {
                 udp: None,
                 rrd: None,
                 viewer: None,
+                mcap: None,
             };
             let mut t = Vec::new();
             for _ in 0..3 {

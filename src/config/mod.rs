@@ -75,6 +75,8 @@ struct RawConfig {
     udp: Option<crate::outputs::udp::UdpConfigRaw>,
     #[serde(default)]
     rerun: Option<crate::outputs::telemetry::RerunConfigRaw>,
+    #[serde(default)]
+    mcap: Option<crate::outputs::mcap::McapConfigRaw>,
 }
 
 /// `[attitude]`: the second-level filter. Every key is optional (defaults:
@@ -219,6 +221,9 @@ pub struct Config {
     pub udp: Option<crate::outputs::udp::UdpConfig>,
     /// The Rerun viewer feed; `None` without a `[rerun]` table.
     pub rerun: Option<crate::outputs::telemetry::RerunSettings>,
+    /// The MCAP recording's settings; `None` without an `[mcap]` table (`--mcap` then
+    /// uses the defaults).
+    pub mcap: Option<crate::outputs::mcap::McapSettings>,
     /// Host time between health lines, s (`[run] health_period_s`).
     pub health_period_s: f64,
 }
@@ -383,6 +388,10 @@ fn validate(
                 .map_err(|e| invalid(&e.key, e.message))?,
         ),
     };
+    let mcap = match &raw.mcap {
+        None => None,
+        Some(m) => Some(m.validate("mcap").map_err(|e| invalid(&e.key, e.message))?),
+    };
     let health_period_s = raw.run.health_period_s.unwrap_or(10.0);
     if !(health_period_s.is_finite() && (0.1..=86_400.0).contains(&health_period_s)) {
         return Err(invalid(
@@ -409,6 +418,7 @@ fn validate(
         attitude,
         udp,
         rerun,
+        mcap,
         health_period_s,
     })
 }

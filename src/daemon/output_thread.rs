@@ -1,5 +1,6 @@
 //! The output thread: takes the filter thread's [`Output`]s from a bounded channel and
-//! writes them where they go (the replay CSV, the per-second log lines, the health line),
+//! writes them where they go (the replay CSV, the MCAP recording, the per-second log
+//! lines, the health line),
 //! so that no file or terminal write ever happens on the filter thread.
 //!
 //! Nothing here is urgent (the UDP datagrams leave from the filter thread itself), so the
@@ -10,6 +11,7 @@
 
 use crate::daemon::front_end::SecondStats;
 use crate::daemon::rows::{CsvOut, Output};
+use crate::outputs::mcap::McapOut;
 use crate::outputs::telemetry::{HealthTracker, VisualMsg};
 use crossbeam_channel::{Receiver, TryRecvError};
 
@@ -31,6 +33,8 @@ pub struct SinkSettings {
     pub fusion: bool,
     /// The filter runs the attitude filter (adds its CSV columns).
     pub attitude: bool,
+    /// Record the rows to this MCAP file with these settings.
+    pub mcap: Option<(PathBuf, crate::outputs::mcap::McapSettings)>,
     /// The periodic health line (and its copy to the viewer feed).
     pub health: Option<HealthSettings>,
 }
@@ -72,6 +76,13 @@ pub struct SinkSummary {
     pub csv_error: Option<String>,
     /// Rows not written to the CSV after it stopped.
     pub csv_rows_lost: u64,
+    /// Messages written to the MCAP recording.
+    pub mcap_messages: u64,
+    /// Why the MCAP recording stopped early (logged once; what it holds up to its last
+    /// written chunk stays readable).
+    pub mcap_error: Option<String>,
+    /// Rows not recorded after it stopped.
+    pub mcap_rows_lost: u64,
 }
 
 /// Longest sleep of the output thread without a wake-up from the filter.
@@ -96,6 +107,15 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
             p,
             settings.n_sources,
             settings.fusion,
+            settings.attitude,
+        )?),
+        None => None,
+    };
+    let mut mcap = match &settings.mcap {
+        Some((p, m)) => Some(McapOut::create(
+            p,
+            m,
+            settings.n_sources,
             settings.attitude,
         )?),
         None => None,
@@ -179,6 +199,15 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
                 } else if s.csv_error.is_some() {
                     s.csv_rows_lost += 1;
                 }
+                if let Some(m) = mcap.as_mut() {
+                    if let Err(e) = m.write(&r) {
+                        s.mcap_messages = m.messages;
+                        mcap = None;
+                        mcap_failed(&mut s, e);
+                    }
+                } else if s.mcap_error.is_some() {
+                    s.mcap_rows_lost += 1;
+                }
             }
             Output::Second { source, stats } => {
                 s.seconds += 1;
@@ -225,6 +254,12 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
             csv_failed(&mut csv, &mut s, e);
         }
     }
+    if let Some(m) = mcap.take() {
+        match m.finish() {
+            Ok(n) => s.mcap_messages = n,
+            Err(e) => mcap_failed(&mut s, e),
+        }
+    }
     if n_avg > 0 {
         s.average_mean = sum.map(|v| v / n_avg as f64);
     }
@@ -246,6 +281,15 @@ fn csv_failed(csv: &mut Option<CsvOut>, s: &mut SinkSummary, e: std::io::Error) 
     if let Some(c) = csv.take() {
         c.abandon();
     }
+}
+
+/// The MCAP recording cannot be written (a full disk): logged once, the recording stops;
+/// its chunks already written stay readable.
+fn mcap_failed(s: &mut SinkSummary, e: std::io::Error) {
+    // The error names the file.
+    tracing::error!(error = %e, rows = s.rows, "MCAP recording stopped; the daemon goes on without it");
+    s.mcap_error = Some(e.to_string());
+    s.mcap_rows_lost += 1;
 }
 
 /// Closes a health period: the log line and its copy to the viewer feed.

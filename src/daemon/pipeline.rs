@@ -55,6 +55,8 @@ pub struct OutputOptions {
     pub rrd: Option<PathBuf>,
     /// `--viewer`: a live view beside the config's sinks.
     pub viewer: Option<Viewer>,
+    /// `--mcap`: record to this MCAP file (overrides `[mcap] path`).
+    pub mcap: Option<PathBuf>,
 }
 
 /// The live view asked for on the command line (`--viewer [URL]`).
@@ -149,6 +151,10 @@ fn start_threads(
             report_every: (cfg.report_period_s.round() as u64).max(1),
             fusion: cfg.fusion.is_some(),
             attitude: cfg.attitude.is_some(),
+            mcap: {
+                let s = cfg.mcap.clone().unwrap_or_default();
+                outputs.mcap.clone().or(s.path.clone()).map(|p| (p, s))
+            },
             health: Some(output_thread::HealthSettings {
                 sources: counters.to_vec(),
                 filter: filter_health.clone(),

@@ -843,29 +843,9 @@ with open(bag, "wb") as f:
 open(truth, "w").write("\n".join(rows) + "\n")
 "#;
 
-fn python() -> Option<String> {
-    let py = std::env::var("VGYRO_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&py)
-        .args(["-c", "import mcap, mcap_ros2.writer"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(py);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "{py} with the mcap and mcap-ros2-support packages is required under CI \
-         (pip install mcap mcap-ros2-support)"
-    );
-    eprintln!(
-        "skipping the MCAP test: {py} cannot import mcap_ros2 (pip install mcap mcap-ros2-support)"
-    );
-    None
-}
-
 #[test]
 fn an_mcap_bag_from_an_independent_encoder_reads_back_to_the_same_numbers() {
-    let Some(py) = python() else {
+    let Some(py) = crate::common::mcap_python() else {
         return;
     };
     let d = tmp("mcap");

@@ -32,6 +32,7 @@ mod fusion_filter;
 mod fuzz_corpus;
 mod import;
 mod layering;
+mod mcap_out;
 mod no_alloc;
 mod online_pipeline;
 mod online_retune;

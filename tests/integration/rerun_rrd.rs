@@ -39,6 +39,7 @@ fn replay_to_rrd(
             udp: None,
             rrd: Some(rrd.clone()),
             viewer: None,
+            mcap: None,
         },
     )
     .unwrap();
@@ -175,6 +176,7 @@ fn an_unwritable_rrd_path_is_an_error_naming_it() {
         &OutputOptions {
             rrd: Some(bad),
             viewer: None,
+            mcap: None,
             ..OutputOptions::default()
         },
     )

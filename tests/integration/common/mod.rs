@@ -1,5 +1,5 @@
 //! What several test modules need: scratch directories, free ports, the thread-counted
-//! allocator, and the Rerun tools ([`rerun_tools`]).
+//! allocator, the Python with the MCAP packages, and the Rerun tools ([`rerun_tools`]).
 
 pub mod alloc;
 pub mod rerun_tools;
@@ -23,4 +23,27 @@ pub fn free_port() -> u16 {
         .and_then(|l| l.local_addr())
         .map(|a| a.port())
         .unwrap_or_else(|e| panic!("no free port on 127.0.0.1: {e}"))
+}
+
+/// A Python with the independent MCAP readers and writers (PyPI `mcap`,
+/// `mcap-ros2-support`): `VGYRO_PYTHON`, default `python3`. Missing, it fails under CI and
+/// says what it skips otherwise.
+pub fn mcap_python() -> Option<String> {
+    let py = std::env::var("VGYRO_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = std::process::Command::new(&py)
+        .args(["-c", "import mcap, mcap_ros2.writer, mcap_ros2.reader"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(py);
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "{py} with the mcap and mcap-ros2-support packages is required under CI \
+         (pip install mcap mcap-ros2-support)"
+    );
+    eprintln!(
+        "skipping an MCAP test: {py} cannot import mcap_ros2 (pip install mcap mcap-ros2-support)"
+    );
+    None
 }

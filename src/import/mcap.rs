@@ -192,7 +192,8 @@ fn inflate(compression: &[u8], stored: &[u8], size: u64) -> Result<Vec<u8>, Stri
 }
 
 /// Every record inside an inflated chunk fits in it (the reader reserves a record's
-/// claimed length before it checks it against the chunk).
+/// claimed length before it checks it against the chunk), and so do its fields
+/// ([`check_fields`]).
 fn check_inner_records(b: &[u8]) -> Result<(), String> {
     let mut at = 0usize;
     while at < b.len() {
@@ -207,7 +208,114 @@ fn check_inner_records(b: &[u8]) -> Result<(), String> {
                 "inner record at {at} claims {len} bytes, {room} are left in the chunk"
             ));
         }
+        let content = &b[at + 9..at + 9 + len as usize];
+        check_fields(b[at], content).map_err(|e| format!("inner record at {at}: {e}"))?;
         at += 9 + len as usize;
+    }
+    Ok(())
+}
+
+/// A field of an MCAP record, as the specification lays them out.
+#[derive(Clone, Copy)]
+enum Field {
+    U8,
+    U16,
+    U32,
+    U64,
+    /// u32 length, then that many bytes (UTF-8).
+    Str,
+    /// u32 length, then that many bytes.
+    Bytes32,
+    /// u64 length, then that many bytes.
+    Bytes64,
+    /// u32 length in bytes, then (string, string) pairs.
+    StrMap,
+    /// u32 length in bytes, then fixed-size entries (an array or an integer map).
+    Sized32,
+}
+
+/// The name and the fields of each record the reader parses (MCAP specification,
+/// "Records"), up to the last one with a length; a Message's data and a Chunk's are not
+/// here (the Chunk has its own check in [`check_chunks`], a Message's data is the rest of
+/// the record).
+fn layout(op: u8) -> (&'static str, &'static [Field]) {
+    use Field::*;
+    match op {
+        0x01 => ("header", &[Str, Str]),
+        0x02 => ("footer", &[U64, U64, U32]),
+        0x03 => ("schema", &[U16, Str, Str, Bytes32]),
+        0x04 => ("channel", &[U16, U16, Str, Str, StrMap]),
+        0x05 => ("message", &[U16, U32, U64, U64]),
+        0x07 => ("message index", &[U16, Sized32]),
+        0x08 => (
+            "chunk index",
+            &[U64, U64, U64, U64, Sized32, U64, Str, U64, U64],
+        ),
+        0x09 => ("attachment", &[U64, U64, Str, Str, Bytes64, U32]),
+        0x0A => ("attachment index", &[U64, U64, U64, U64, U64, Str, Str]),
+        0x0B => (
+            "statistics",
+            &[U64, U16, U32, U32, U32, U32, U64, U64, Sized32],
+        ),
+        0x0C => ("metadata", &[Str, StrMap]),
+        0x0D => ("metadata index", &[U64, U64, Str]),
+        0x0E => ("summary offset", &[U8, U64, U64]),
+        0x0F => ("data end", &[U32]),
+        _ => ("unknown", &[]),
+    }
+}
+
+/// Every field of a record fits in the record's own length: every string's, byte
+/// array's and map's declared length, and every string inside a map within the map's.
+/// The reader (0.26) reserves a string's u32 length before it reads it, so a 50-byte
+/// Header claiming a 3.1 GB profile string made it reserve 3.1 GB (fuzz target
+/// `import_mcap`, `fuzz/corpus/import_mcap/regression-oversized-string`); and it slices
+/// an Attachment's CRC from the record's end, so one without room for it would panic.
+/// Trailing bytes after the last field are allowed (the specification lets records grow).
+/// Returns what is wrong, with the field's offset in the record.
+fn check_fields(op: u8, c: &[u8]) -> Result<(), String> {
+    let (name, fields) = layout(op);
+    let bad = |at: usize, what: String| format!("{name} record, byte {at}: {what}");
+    // A length-prefixed run at `at` (prefix of `w` bytes) inside `c[..end]`: its end.
+    let run = |at: usize, w: usize, end: usize, what: &str| -> Result<usize, String> {
+        let len = match c[..end].get(at..at + w) {
+            Some(b) if w == 4 => u64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            Some(b) => u64::from_le_bytes(b.try_into().map_err(|_| bad(at, "cut".into()))?),
+            None => return Err(bad(at, format!("{what} length cut off"))),
+        };
+        let room = (end - at - w) as u64;
+        if len > room {
+            return Err(bad(
+                at,
+                format!("{what} of {len} bytes, {room} are left in the record"),
+            ));
+        }
+        Ok(at + w + len as usize)
+    };
+    let mut at = 0usize;
+    for f in fields {
+        let fixed = match f {
+            Field::U8 => Some(1),
+            Field::U16 => Some(2),
+            Field::U32 => Some(4),
+            Field::U64 => Some(8),
+            _ => None,
+        };
+        at = match (fixed, f) {
+            (Some(w), _) if at + w <= c.len() => at + w,
+            (Some(_), _) => return Err(bad(at, "record too short for its fields".into())),
+            (None, Field::Str) => run(at, 4, c.len(), "string")?,
+            (None, Field::Bytes32) | (None, Field::Sized32) => run(at, 4, c.len(), "array")?,
+            (None, Field::Bytes64) => run(at, 8, c.len(), "byte array")?,
+            (None, _) => {
+                let end = run(at, 4, c.len(), "map")?;
+                let mut k = at + 4;
+                while k < end {
+                    k = run(k, 4, end, "string in a map")?;
+                }
+                end
+            }
+        };
     }
     Ok(())
 }
@@ -217,8 +325,9 @@ const MAX_CHUNK_BYTES: u64 = 1 << 30;
 /// Largest compression ratio believed (zstd on IMU messages gives 3-10).
 const MAX_CHUNK_RATIO: u64 = 2000;
 
-/// Checks every top-level Chunk record before the `mcap` reader sees it: its claimed
-/// `uncompressed_size`, and, inflated here once, the length of every record inside it.
+/// Checks every top-level record before the `mcap` reader sees it: a Chunk's claimed
+/// `uncompressed_size` and, inflated here once, the length and fields of every record
+/// inside it; every other record's fields ([`check_fields`]).
 /// The reader (0.26, and 0.25 before it) reserves a record's claimed length before it
 /// checks it against the chunk, so a malformed bag claiming exabytes aborted the process
 /// with "memory allocation failed" instead of failing (found by the `import_mcap` fuzz
@@ -254,7 +363,9 @@ fn check_chunks(buf: &[u8]) -> Result<(), String> {
             // A cut-off last record: the reader reports it.
             break;
         }
-        if op == CHUNK {
+        if op != CHUNK {
+            check_fields(op, &buf[start..end]).map_err(|e| format!("byte offset {at}: {e}"))?;
+        } else {
             // A chunk cut off by the end of the file is checked on what is there (the
             // reader would trust its claimed sizes all the same).
             let c = &buf[start..end.min(buf.len())];
@@ -292,4 +403,117 @@ fn check_chunks(buf: &[u8]) -> Result<(), String> {
         at = end;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+    fn record(op: u8, content: &[u8]) -> Vec<u8> {
+        let mut r = vec![op];
+        r.extend_from_slice(&(content.len() as u64).to_le_bytes());
+        r.extend_from_slice(content);
+        r
+    }
+
+    fn string(s: &[u8]) -> Vec<u8> {
+        let mut r = (s.len() as u32).to_le_bytes().to_vec();
+        r.extend_from_slice(s);
+        r
+    }
+
+    fn bag(records: &[Vec<u8>]) -> Vec<u8> {
+        let mut b = MAGIC.to_vec();
+        for r in records {
+            b.extend_from_slice(r);
+        }
+        b
+    }
+
+    fn header() -> Vec<u8> {
+        record(0x01, &[string(b"ros2"), string(b"test")].concat())
+    }
+
+    #[test]
+    fn the_fuzz_input_with_a_3_gb_string_is_refused_before_the_reader() {
+        let buf = include_bytes!("../../fuzz/corpus/import_mcap/regression-oversized-string");
+        let e = check_chunks(buf).expect_err("oversized string accepted");
+        assert!(
+            e.contains("byte offset 8: header record, byte 0: string of 3120249860 bytes"),
+            "{e}"
+        );
+        let mut w = Vec::new();
+        let e = read(buf, Path::new("x.mcap"), &["/imu".into()], false, &mut w)
+            .expect_err("read accepted it");
+        assert!(e.to_string().contains("x.mcap") && e.to_string().contains("3120249860"));
+    }
+
+    #[test]
+    fn well_formed_records_pass_and_trailing_bytes_are_allowed() {
+        let mut channel = 1u16.to_le_bytes().to_vec();
+        channel.extend_from_slice(&1u16.to_le_bytes());
+        channel.extend(string(b"/imu"));
+        channel.extend(string(b"cdr"));
+        let map = [string(b"k"), string(b"v")].concat();
+        channel.extend(string(&map));
+        channel.extend_from_slice(b"future");
+        assert_eq!(
+            check_chunks(&bag(&[header(), record(0x04, &channel)])),
+            Ok(())
+        );
+    }
+
+    #[test]
+    fn a_string_in_a_map_longer_than_the_map_is_refused() {
+        let mut channel = vec![0u8; 4];
+        channel.extend(string(b"/imu"));
+        channel.extend(string(b"cdr"));
+        // The map says 9 bytes, its key says 6 (the record has room, the map not).
+        let mut map = 9u32.to_le_bytes().to_vec();
+        map.extend(string(b"k"));
+        map.extend_from_slice(&6u32.to_le_bytes());
+        map.extend_from_slice(b"v12345");
+        channel.extend(map);
+        let e = check_chunks(&bag(&[header(), record(0x04, &channel)])).unwrap_err();
+        assert!(
+            e.contains("channel record") && e.contains("string in a map of 6 bytes, 0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_attachment_without_room_for_its_crc_is_refused() {
+        let mut a = vec![0u8; 16];
+        a.extend(string(b"n"));
+        a.extend(string(b"m"));
+        a.extend_from_slice(&2u64.to_le_bytes());
+        a.extend_from_slice(b"ab\0");
+        let e = check_chunks(&bag(&[header(), record(0x09, &a)])).unwrap_err();
+        assert!(
+            e.contains("attachment record") && e.contains("too short"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_string_inside_a_chunk_is_checked_too() {
+        let mut bad = vec![0u8; 2];
+        bad.extend_from_slice(&u32::MAX.to_le_bytes());
+        let inner = record(0x03, &bad);
+        let mut chunk = vec![0u8; 16];
+        chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+        chunk.extend_from_slice(&0u32.to_le_bytes());
+        chunk.extend(string(b""));
+        chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+        chunk.extend(&inner);
+        let e = check_chunks(&bag(&[header(), record(0x06, &chunk)])).unwrap_err();
+        assert!(
+            e.contains(
+                "chunk record: inner record at 0: schema record, byte 2: string of 4294967295"
+            ),
+            "{e}"
+        );
+    }
 }

@@ -32,9 +32,9 @@ Usage:
 """
 
 import argparse
-import gzip
 import json
 import math
+import re
 import os
 import subprocess
 import sys
@@ -43,21 +43,14 @@ import tomllib
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from real_attitude import FLIGHTS, RATE_HZ, load_csv  # noqa: E402  (the same flights and reader)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STATIC_CONFIG = os.path.join(ROOT, "config", "real", "ansfl_static.toml")
 FLIGHT_CONFIG = os.path.join(ROOT, "config", "real", "ansfl_quadrotor.toml")
-FLIGHTS = [
-    "horizontal_path_1",
-    "horizontal_path_2",
-    "horizontal_path_3",
-    "horizontal_path_5",
-    "horizontal_path_6",
-    "vertical_path_7",
-    "vertical_path_8",
-]
 SUBSETS = [1, 2, 5, 10]
 AXES = "xyz"
-RATE_HZ = 120.0
 # The first second of every replay is left out of every statistic (the Kalman's
 # covariance starts from the configured initial standard deviations and settles in a
 # few tens of samples).
@@ -242,7 +235,7 @@ def static_subset(exe, d, n, work):
         est[k] = s
     return {
         "n": n,
-        "import": {"samples": imp.get("samples"), "flagged": imp.get("samples_with_flagged_gyro")},
+        "import": {"samples": imp["dump"]["samples"], "flagged": imp["dump"]["samples_with_flagged_gyro"]},
         "analyze": {
             "arw_deg_per_sqrt_h": an["arw_rad_per_sqrt_s"] * ARW_UNIT,
             "rate_error_std_white_rad_s": an["rate_error_std_white_rad_per_s"],
@@ -259,13 +252,6 @@ def static_subset(exe, d, n, work):
 def static_section(exe, root, work):
     d = os.path.join(root, "ansfl_xsens_dot_array")
     return {str(n): static_subset(exe, d, n, work) for n in SUBSETS}
-
-
-def load_csv(path):
-    with gzip.open(path, "rt") as f:
-        header = [h.strip() for h in f.readline().strip().split(",")]
-        data = np.loadtxt(f, delimiter=",")
-    return {h: data[:, i] for i, h in enumerate(header) if h}
 
 
 def welch_transfer(x, y, seg=WELCH_SEG, rate=RATE_HZ):
@@ -379,6 +365,13 @@ def flight_section(exe, root, work):
     return {"model": model, "flights": flights}
 
 
+def table(lines, head):
+    """A markdown table's header row and its separator."""
+    lines.append(head)
+    cols = len(re.split(r"(?<!\\)\|", head)) - 2
+    lines.append("|" + " --- |" * cols)
+
+
 def fmt_est(v):
     val, ub = v
     return f"<= {val:.3g}" if ub else f"{val:.3g}"
@@ -390,8 +383,7 @@ def static_markdown(st):
     L.append("Per unit (N = 10 dump, full band: 60 Hz Nyquist), `vgyro allan` OADEV noise-model fit "
              "(octave taus 8.3 ms - 34 s); ARW deg/sqrt(h), bias instability deg/h (`<=`: the fit "
              "only bounds it):\n")
-    L.append("| unit | ARW x | ARW y | ARW z | BI x | BI y | BI z |")
-    L.append("| --- | --- | --- | --- | --- | --- | --- |")
+    table(L, "| unit | ARW x | ARW y | ARW z | BI x | BI y | BI z |")
     for u in range(10):
         c = n10["units"][3 * u:3 * u + 3]
         L.append(f"| {u + 1} | " + " | ".join(f"{ch['fit_arw'][0]:.3f}" for ch in c) + " | "
@@ -407,8 +399,7 @@ def static_markdown(st):
              "the average and the OLC as they leave the pipeline (60 Hz). Limits: the mean "
              "per-unit fit ARW / sqrt(N), and the Riccati limit of `vgyro analyze` (the model's "
              "ARW 0.31 / sqrt(N)):\n")
-    L.append("| N | axis | mean unit / sqrt(N) | same, units' band ARW | Riccati | Kalman at 10 Hz | average at 10 Hz | OLC at 10 Hz | average full band | OLC full band | best unit |")
-    L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    table(L, "| N | axis | mean unit / sqrt(N) | same, units' band ARW | Riccati | Kalman at 10 Hz | average at 10 Hz | OLC at 10 Hz | average full band | OLC full band | best unit |")
     for n in SUBSETS:
         s = st[str(n)]
         for i, a in enumerate(AXES):
@@ -425,8 +416,7 @@ def static_markdown(st):
              "is, the average and the OLC through the Kalman's low-pass (alpha = sum of the "
              "steady-state rate gains; -3 dB and noise bandwidth below), against `vgyro "
              "analyze`'s white fused-rate error std; and the average full band:\n")
-    L.append("| N | alpha | -3 dB Hz | noise bw Hz | axis | analyze | Kalman | average (LP) | OLC (LP) | average full band |")
-    L.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    table(L, "| N | alpha | -3 dB Hz | noise bw Hz | axis | analyze | Kalman | average (LP) | OLC (LP) | average full band |")
     for n in SUBSETS:
         s = st[str(n)]
         lp = s["lowpass"]
@@ -441,8 +431,7 @@ def static_markdown(st):
              "the minimum is the curve's last point (34 s: the record ends before the floor), "
              "with the tau of the minimum; the units' fit column is the range over the N units "
              "(per axis, `<=` counted):\n")
-    L.append("| N | axis | units (fit) | units (read-off) | Kalman | average | OLC |")
-    L.append("| --- | --- | --- | --- | --- | --- | --- |")
+    table(L, "| N | axis | units (fit) | units (read-off) | Kalman | average | OLC |")
     for n in SUBSETS:
         s = st[str(n)]
         for i, a in enumerate(AXES):
@@ -477,8 +466,7 @@ def flight_markdown(fs):
              "the phase slope over 0.25-2 Hz; |H| and phase (deg) at 1, 5, 10 Hz; the least-squares "
              "gain of the fused rate on the average passed through the model's low-pass, and the "
              "rms of what that leaves relative to the fused rate's rms:\n")
-    L.append("| flight | axis | lag ms | 1 Hz | 5 Hz | 10 Hz | gain on LP(average) | residual |")
-    L.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    table(L, "| flight | axis | lag ms | 1 Hz | 5 Hz | 10 Hz | gain on LP(average) | residual |")
     L.append(f"| **model** | | {m['group_delay_s'] * 1e3:.2f} | " + " | ".join(
         f"{v['gain']:.3f} / {v['phase_deg']:.1f}" for v in m["at"].values()) + " | 1 | 0 |")
     for fl in FLIGHTS:
@@ -491,8 +479,7 @@ def flight_markdown(fs):
     L.append("Fused rate against each unit and the average, over the seven flights and three axes "
              "(min - max of each figure over the 21 flight-axes; after |H| the lowest coherence "
              "at that frequency, in brackets):\n")
-    L.append("| reference | lag ms | |H| 1 Hz | |H| 5 Hz | |H| 10 Hz | phase 10 Hz deg | gain on LP(reference) | residual |")
-    L.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    table(L, "| reference | lag ms | \\|H\\| 1 Hz | \\|H\\| 5 Hz | \\|H\\| 10 Hz | phase 10 Hz deg | gain on LP(reference) | residual |")
     for ref in ["average"] + [f"unit {i}" for i in range(1, 5)]:
         cs = [fs["flights"][fl][a][ref] for fl in FLIGHTS for a in AXES]
 

@@ -218,6 +218,33 @@ fn read_replay(path: &std::path::Path) -> std::collections::HashMap<String, Vec<
     header.into_iter().map(String::from).zip(cols).collect()
 }
 
+/// `vgyro replay DUMP --config CONFIG --output-csv CSV`, read back.
+fn replay(
+    dump: &std::path::Path,
+    config: &std::path::Path,
+    csv: &std::path::Path,
+) -> std::collections::HashMap<String, Vec<f64>> {
+    vgyro(&[
+        os("replay"),
+        dump.as_os_str(),
+        os("--config"),
+        config.as_os_str(),
+        os("--output-csv"),
+        csv.as_os_str(),
+    ]);
+    read_replay(csv)
+}
+
+/// The samples of a replay column `v` at t >= SETTLE_S.
+fn settled(c: &std::collections::HashMap<String, Vec<f64>>, v: &[f64]) -> Vec<f64> {
+    col(c, "t_s")
+        .iter()
+        .zip(v)
+        .filter(|(t, _)| **t >= SETTLE_S)
+        .map(|(_, x)| *x)
+        .collect()
+}
+
 fn col<'a>(c: &'a std::collections::HashMap<String, Vec<f64>>, name: &str) -> &'a [f64] {
     c.get(name)
         .unwrap_or_else(|| panic!("replay CSV: no column {name}"))
@@ -358,23 +385,8 @@ fn ansfl_array_virtual_gyro_reaches_sqrt_n() {
         .unwrap_or_else(|| panic!("{units}"));
     assert_eq!(units.len(), 30);
     let csv = work.join("n10.csv");
-    vgyro(&[
-        os("replay"),
-        dump.as_os_str(),
-        os("--config"),
-        config.as_os_str(),
-        os("--output-csv"),
-        csv.as_os_str(),
-    ]);
-    let c = read_replay(&csv);
-    let keep: Vec<bool> = col(&c, "t_s").iter().map(|&t| t >= SETTLE_S).collect();
-    let cut = |v: &[f64]| -> Vec<f64> {
-        v.iter()
-            .zip(&keep)
-            .filter(|(_, k)| **k)
-            .map(|(x, _)| *x)
-            .collect()
-    };
+    let c = replay(&dump, &config, &csv);
+    let cut = |v: &[f64]| settled(&c, v);
     // fused, low-passed average, low-passed OLC, per axis: nine columns for `vgyro allan`.
     let mut series: Vec<Vec<f64>> = Vec::new();
     for a in ["x", "y", "z"] {
@@ -592,23 +604,8 @@ fn quadrotor_fused_rate_lag_and_gain_at_the_configured_bandwidth() {
         args.extend(files.iter().map(|f| f.as_os_str()));
         vgyro(&args);
         let csv = work.join(format!("{name}.csv"));
-        vgyro(&[
-            os("replay"),
-            dump.as_os_str(),
-            os("--config"),
-            config.as_os_str(),
-            os("--output-csv"),
-            csv.as_os_str(),
-        ]);
-        let c = read_replay(&csv);
-        let keep: Vec<bool> = col(&c, "t_s").iter().map(|&t| t >= SETTLE_S).collect();
-        let cut = |v: &[f64]| -> Vec<f64> {
-            v.iter()
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(x, _)| *x)
-                .collect()
-        };
+        let c = replay(&dump, &config, &csv);
+        let cut = |v: &[f64]| settled(&c, v);
         for a in ["x", "y", "z"] {
             let avg_full = col(&c, &format!("average_{a}_rad_s"));
             assert!(

@@ -268,6 +268,16 @@ fn kalman_lowpass(x: &[f64], alpha: f64) -> Vec<f64> {
         .collect()
 }
 
+/// `vgyro analyze --config CONFIG --json`.
+fn analyze(config: &std::path::Path) -> Value {
+    json(&vgyro(&[
+        os("analyze"),
+        os("--config"),
+        config.as_os_str(),
+        os("--json"),
+    ]))
+}
+
 fn alpha_of(analyze: &Value) -> f64 {
     analyze["gain_rate_row"]
         .as_array()
@@ -366,12 +376,7 @@ fn ansfl_array_virtual_gyro_reaches_sqrt_n() {
         .collect();
     args.extend(files.iter().map(|f| f.as_os_str()));
     vgyro(&args);
-    let an = json(&vgyro(&[
-        os("analyze"),
-        os("--config"),
-        config.as_os_str(),
-        os("--json"),
-    ]));
+    let an = analyze(&config);
     let alpha = alpha_of(&an);
     let units = json(&vgyro(&[
         os("allan"),
@@ -552,12 +557,7 @@ fn quadrotor_fused_rate_lag_and_gain_at_the_configured_bandwidth() {
         gyro.display()
     );
     let config = repo("config/real/ansfl_quadrotor.toml");
-    let an = json(&vgyro(&[
-        os("analyze"),
-        os("--config"),
-        config.as_os_str(),
-        os("--json"),
-    ]));
+    let an = analyze(&config);
     let alpha = alpha_of(&an);
     let f_c = an["bandwidth_hz"]
         .as_f64()

@@ -266,7 +266,8 @@ fn layout(op: u8) -> (&'static str, &'static [Field]) {
 }
 
 /// Every field of a record fits in the record's own length: every string's, byte
-/// array's and map's declared length, and every string inside a map within the map's.
+/// array's and map's declared length, and every key and value inside a map within the
+/// map's.
 /// The reader (0.26) reserves a string's u32 length before it reads it, so a 50-byte
 /// Header claiming a 3.1 GB profile string made it reserve 3.1 GB (fuzz target
 /// `import_mcap`, `fuzz/corpus/import_mcap/regression-oversized-string`); and it slices
@@ -309,9 +310,12 @@ fn check_fields(op: u8, c: &[u8]) -> Result<(), String> {
             (None, Field::Bytes64) => run(at, 8, c.len(), "byte array")?,
             (None, _) => {
                 let end = run(at, 4, c.len(), "map")?;
+                // The reader takes a key and then its value while the map has bytes left,
+                // so a value past the map's end is read too: both must be inside.
                 let mut k = at + 4;
                 while k < end {
-                    k = run(k, 4, end, "string in a map")?;
+                    k = run(k, 4, end, "key in a map")?;
+                    k = run(k, 4, end, "value in a map")?;
                 }
                 end
             }
@@ -478,7 +482,20 @@ mod tests {
         channel.extend(map);
         let e = check_chunks(&bag(&[header(), record(0x04, &channel)])).unwrap_err();
         assert!(
-            e.contains("channel record") && e.contains("string in a map of 6 bytes, 0"),
+            e.contains("channel record") && e.contains("value in a map of 6 bytes, 0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_map_whose_last_key_has_no_value_inside_it_is_refused() {
+        // The second fuzz finding on this check: a Channel whose 4-byte metadata map holds
+        // one empty key; the reader then takes the value's length from the bytes after the
+        // map (2.4 GB) and reserved it.
+        let buf = include_bytes!("../../fuzz/corpus/import_mcap/regression-map-value-past-map");
+        let e = check_chunks(buf).expect_err("map accepted");
+        assert!(
+            e.contains("byte offset 70: channel record, byte 52: value in a map length cut off"),
             "{e}"
         );
     }

@@ -1003,6 +1003,7 @@ fn transport_and_thrust_terms_follow_their_formulas() {
             random_bandwidth_hz: 1.0,
             components: 16,
             thrust_fraction: 0.0,
+            drag_per_s: 0.0,
         }),
         ..SimParams::ideal()
     };
@@ -1024,6 +1025,7 @@ fn transport_and_thrust_terms_follow_their_formulas() {
                 random_bandwidth_hz: 1.0,
                 components: 16,
                 thrust_fraction: c,
+                drag_per_s: 0.0,
             }),
             ..SimParams::ideal()
         };
@@ -1041,6 +1043,39 @@ fn transport_and_thrust_terms_follow_their_formulas() {
 }
 
 #[test]
+fn thrust_with_drag_settles_back_to_gravity() {
+    // A held 30 deg roll, thrust coupling c, drag k: v_d(t) = c a_T (1 - e^(-k t)) / k, so
+    // f(t) = C' (g_up + c a_T e^(-k t)) with a_T = g [0, -tan 30, 0] (ENU, body y left
+    // tilted down): the thrust reading at t = 0, gravity alone once the velocity settles.
+    let (c, k) = (0.8, 0.5);
+    let p = SimParams {
+        initial_roll_deg: 30.0,
+        linear_accel: Some(LinearAccelParams {
+            body_velocity_m_s: [0.0; 3],
+            random_rms_m_s2: [0.0; 3],
+            random_bandwidth_hz: 1.0,
+            components: 16,
+            thrust_fraction: c,
+            drag_per_s: k,
+        }),
+        ..SimParams::ideal()
+    };
+    let dt = 1.0 / p.sample_rate_hz;
+    let st = run(&mut sim(&p, 1), 6000);
+    let (s30, c30) = (0.5, 3f64.sqrt() / 2.0);
+    for (i, x) in st.iter().enumerate().step_by(500) {
+        let decay = c * (-k * i as f64 * dt).exp();
+        // C' [0, -a, g] for a roll of 30 deg: [0, g s30 - a c30, g c30 + a s30].
+        let a = G0 * s30 / c30 * decay;
+        let e = [0.0, G0 * s30 - a * c30, G0 * c30 + a * s30];
+        let f = x.accel_m_s2;
+        for ax in 0..3 {
+            assert!((f[ax] - e[ax]).abs() < 1e-9, "frame {i}: {f:?} vs {e:?}");
+        }
+    }
+}
+
+#[test]
 fn random_linear_acceleration_has_the_configured_rms_per_axis() {
     // Sum of K sinusoids of amplitude rms sqrt(2 / K): time-average rms = rms. With random
     // frequencies the 600 s average is within a few % (cross terms ~ 1 / (2 pi f T)).
@@ -1052,6 +1087,7 @@ fn random_linear_acceleration_has_the_configured_rms_per_axis() {
             random_bandwidth_hz: 2.0,
             components: 64,
             thrust_fraction: 0.0,
+            drag_per_s: 0.0,
         }),
         ..SimParams::ideal()
     };
@@ -1404,10 +1440,25 @@ fn effect_keys_are_validated_with_their_full_names() {
                 random_bandwidth_hz: 1.0,
                 components: 16,
                 thrust_fraction: 1.5,
+                drag_per_s: 0.0,
             }),
             ..SimParams::default()
         },
         "simulator.linear_accel.thrust_fraction",
+    );
+    check(
+        SimParams {
+            linear_accel: Some(LinearAccelParams {
+                body_velocity_m_s: [0.0; 3],
+                random_rms_m_s2: [0.0; 3],
+                random_bandwidth_hz: 1.0,
+                components: 16,
+                thrust_fraction: 0.5,
+                drag_per_s: -0.1,
+            }),
+            ..SimParams::default()
+        },
+        "simulator.linear_accel.drag_per_s",
     );
     check(
         SimParams {

@@ -14,7 +14,9 @@
 //!
 //! ```text
 //! specific force  f(s, r) = f_g + a_lin + omega x v_b + omega x (omega x r) + alpha x r
-//!   f_g   = (1 - c) C(q_s)' [0, 0, g] + c [0, 0, g / C_zz(q_s)]    (thrust coupling c)
+//!   f_g   = (1 - c) C(q_s)' [0, 0, g] + c [0, 0, g / C_zz(q_s)] - C(q_s)' k v_d
+//!                                                     (thrust coupling c, drag k)
+//!   dv_d/dt = c a_T(q) - k v_d,   a_T = g [C_xz / C_zz, C_yz / C_zz, 0]
 //!   a_lin = sum_k c_k sin(w_k s + phi_k) per body axis             (random linear accel)
 //! accelerometer   y_a = f(s_a, r_a) + a_vib(s_a) + bursts + outliers + v_a
 //! gyro i          y_i = (I + S_i) M_i R_i' (omega(s_i) + w_vib(s_i)) + b_i + n_i
@@ -22,6 +24,13 @@
 //!   f_i = f(s_i, r_i) + a_vib(s_i)       (the specific force where gyro i sits)
 //! temperature     T(t) = T_0 + W (1 - exp(-t / tau_W)) + A sin(2 pi t / P)
 //! ```
+//!
+//! `a_T` is the horizontal acceleration (navigation frame) that a thrust along body z,
+//! carrying the weight, gives at attitude `q`; `c a_T - k v_d` the platform's horizontal
+//! acceleration with a linear rotor drag `k` (per frame, exactly discretised with `q` held:
+//! `v_d <- e^(-k dt) v_d + (1 - e^(-k dt)) / k c a_T`; `v_d` from 0). The gravity part is
+//! then `C' (g_up + c a_T - k v_d)`: with `k = 0` a held tilt accelerates the platform for
+//! ever, with `k > 0` it settles at `v_d = c a_T / k` and the accelerometer reads gravity.
 //!
 //! `k_i` (deg/s per degC, sensor axes) and `G_i` (deg/s per g, rows sensor axes, columns
 //! body specific force) are drawn per gyro from N(0, std^2) (3 + 9 draws per gyro from
@@ -52,6 +61,7 @@ pub struct LinearModel {
     pub random_bandwidth_hz: f64,
     pub components: usize,
     pub thrust_fraction: f64,
+    pub drag_per_s: f64,
 }
 
 /// Outlier bursts, SI.
@@ -241,6 +251,7 @@ fn linear(l: &LinearAccelParams) -> Result<LinearModel, SimParamError> {
         random_bandwidth_hz: positive(&key("random_bandwidth_hz"), l.random_bandwidth_hz)?,
         components: l.components,
         thrust_fraction: c,
+        drag_per_s: non_negative(&key("drag_per_s"), l.drag_per_s)?,
     })
 }
 
@@ -411,6 +422,14 @@ pub fn cross(a: &Vec3, b: &Vec3) -> Vec3 {
 /// of rotation: `omega x (omega x r) + alpha x r`, m/s^2, body frame.
 pub fn lever_arm_accel(omega: &Vec3, alpha: &Vec3, r: &Vec3) -> Vec3 {
     quat::add(&cross(omega, &cross(omega, r)), &cross(alpha, r))
+}
+
+/// The horizontal acceleration `a_T = g [C_xz, C_yz, 0] / max(C_zz, 0.2)` (navigation
+/// frame, m/s^2) of a thrust along body z whose vertical part carries the weight.
+pub fn thrust_accel(q: &Quat, g: f64) -> Vec3 {
+    let c = quat::qdcm(q);
+    let czz = c[2][2].max(0.2);
+    [g * c[0][2] / czz, g * c[1][2] / czz, 0.0]
 }
 
 /// The gravity part of the specific force with thrust coupling `c` (module doc), body

@@ -189,6 +189,9 @@ struct FxState {
     outlier_stream: Stream,
     accel_burst: Burst,
     gyro_burst: Burst,
+    /// `v_d`: the horizontal velocity the thrust coupling has built up against the drag,
+    /// m/s, navigation frame (`effects.rs`).
+    drag_velocity: Vec3,
 }
 
 impl Simulator {
@@ -237,6 +240,7 @@ impl Simulator {
                 outlier_stream: Stream::new(seed, stream_id::OUTLIERS),
                 accel_burst: Burst::default(),
                 gyro_burst: Burst::default(),
+                drag_velocity: [0.0; 3],
             })
         });
         Simulator {
@@ -314,6 +318,10 @@ impl Simulator {
         if let (Some(l), Some(fx)) = (&m.effects.linear, &self.fx) {
             f = quat::add(&f, &fx.consts.linear_accel(s));
             f = quat::add(&f, &effects::cross(&w, &l.body_velocity_m_s));
+            if l.drag_per_s > 0.0 {
+                let drag = quat::scale(&fx.drag_velocity, -l.drag_per_s);
+                f = quat::add(&f, &quat::rotate_nav_to_body(&qs, &drag));
+            }
         }
         quat::add(&f, &effects::lever_arm_accel(&w, &alpha, r))
     }
@@ -574,6 +582,21 @@ impl Simulator {
         }
         if let Some(v) = self.fx.as_mut().and_then(|f| f.vib.as_mut()) {
             v.discard_before(t - dt);
+        }
+        let drag = self
+            .model
+            .effects
+            .linear
+            .as_ref()
+            .map_or((0.0, 0.0), |l| (l.thrust_fraction, l.drag_per_s));
+        if let (Some(fx), (c, k)) = (self.fx.as_mut(), drag) {
+            if k > 0.0 {
+                // Exact for a_T held over the frame (effects.rs).
+                let a = quat::scale(&effects::thrust_accel(&q, self.model.gravity_m_s2), c);
+                let e = (-k * dt).exp();
+                let gain = (1.0 - e) / k;
+                fx.drag_velocity = std::array::from_fn(|i| e * fx.drag_velocity[i] + gain * a[i]);
+            }
         }
         Some(out)
     }

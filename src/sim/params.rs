@@ -425,6 +425,15 @@ pub struct LinearAccelParams {
     /// platform horizontally). Default 0.
     #[serde(default)]
     pub thrust_fraction: f64,
+    /// Linear drag of that horizontal motion, 1/s (rotor drag, linear in the velocity:
+    /// Martin & Salaun, "The true role of accelerometer feedback in quadrotor control",
+    /// ICRA 2010; Leishman et al., "Quadrotors and accelerometers", IEEE Control Systems
+    /// 34(1), 2014): the horizontal acceleration is `c a_T - k v`, `dv/dt` of it, so a held
+    /// tilt ends in a steady velocity, not an ever faster one, and the specific force's
+    /// long-run average is gravity again. Default 0 (no drag: the velocity grows as long as
+    /// the tilt is held).
+    #[serde(default)]
+    pub drag_per_s: f64,
 }
 
 fn default_linear_bandwidth() -> f64 {

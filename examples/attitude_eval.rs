@@ -520,6 +520,28 @@ fn platforms(dir: &Path, md: &mut String) -> Res<()> {
             }
             md.push_str(&row(&name_of(*g), &st));
         }
+        // Diagnostics, not defaults: the same MEKF with the accelerometer ignored (fixed
+        // noise 1e6 m/s^2, no norm gate: what the gyro and magnetometer alone give), and,
+        // with a magnetometer, with its full 3D update (it then corrects tilt too, as
+        // Madgwick's and Mahony's do).
+        let mut variants = Vec::new();
+        let mut no_acc = sc.clone();
+        no_acc.attitude.accel_adaptive = false;
+        no_acc.attitude.accel_noise_std_m_s2 = 1e6;
+        no_acc.attitude.accel_norm_gate_m_s2 = 1e9;
+        variants.push(("vgyro MEKF, accelerometer ignored (diagnostic)", no_acc));
+        if !tilt_only {
+            let mut mag3 = sc.clone();
+            mag3.attitude.mag_heading_only = false;
+            variants.push(("vgyro MEKF, `mag_heading_only = false` (diagnostic)", mag3));
+        }
+        for (label, v) in &variants {
+            let mut st = Vec::new();
+            for r in &recs {
+                st.push(run(v, None, r, &[(SETTLE_S, f64::INFINITY)])?.0[0]);
+            }
+            md.push_str(&row(label, &st));
+        }
         if let Some(c) = counters {
             let _ = writeln!(
                 md,

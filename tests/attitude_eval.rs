@@ -354,3 +354,63 @@ fn every_filter_stays_finite_on_the_platform_scenarios() {
         }
     }
 }
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release only")]
+fn the_quadrotor_tilt_beats_the_tuned_baselines() {
+    // Issue 14: on the simulated quadrotor (vibration, thrust coupling with rotor drag and
+    // the absent magnetometer fitted to the ANSFL flights; docs/attitude/PLATFORMS.md) the
+    // MEKF at its defaults must have a lower RMS roll and a lower RMS pitch than Madgwick,
+    // Mahony and Fusion, each tuned on its own seed for the tilt error as in the evaluation
+    // (docs/attitude/RESULTS.md, "Platforms": seeds 1..=3, 120 s, from 10 s).
+    let sc = Scenario::load("quadrotor").unwrap();
+    let tuning = record(&sc, 101, 60.0).unwrap();
+    let gains: Vec<Gains> = ["madgwick", "mahony", "fusion"]
+        .iter()
+        .map(|k| {
+            let grid = baselines::grid_wide(k);
+            baselines::tune_by(&grid, &tuning, SETTLE_S, baselines::Metric::Tilt).0
+        })
+        .collect();
+    let mut ours = ErrStats::default();
+    let mut theirs = vec![ErrStats::default(); gains.len()];
+    for seed in [1, 2, 3] {
+        let recs = record(&sc, seed, 120.0).unwrap();
+        let (s, sb, _) = run_all(&sc, &recs, &gains);
+        ours.merge(&s);
+        for (t, b) in theirs.iter_mut().zip(&sb) {
+            t.merge(b);
+        }
+    }
+    let o = ours.rms();
+    println!(
+        "MEKF roll / pitch {:.3} / {:.3} deg",
+        o[0] / DEG,
+        o[1] / DEG
+    );
+    for (g, t) in gains.iter().zip(&theirs) {
+        let b = t.rms();
+        println!(
+            "{} ({}): roll / pitch {:.3} / {:.3} deg",
+            g.name(),
+            g.describe(),
+            b[0] / DEG,
+            b[1] / DEG
+        );
+        for (a, axis) in ["roll", "pitch"].iter().enumerate() {
+            assert!(
+                o[a] < b[a],
+                "{}: {axis} {} <= MEKF {}",
+                g.name(),
+                b[a] / DEG,
+                o[a] / DEG
+            );
+        }
+    }
+    assert!(
+        o[0] < 2.0 * DEG && o[1] < 2.0 * DEG,
+        "MEKF roll / pitch {} / {} deg",
+        o[0] / DEG,
+        o[1] / DEG
+    );
+}

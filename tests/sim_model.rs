@@ -1017,18 +1017,7 @@ fn transport_and_thrust_terms_follow_their_formulas() {
     }
     // Thrust coupling c at a 30 deg roll: (1 - c) [0, g sin 30, g cos 30] + c [0, 0, g / cos 30].
     for c in [0.0, 0.5, 1.0] {
-        let p = SimParams {
-            initial_roll_deg: 30.0,
-            linear_accel: Some(LinearAccelParams {
-                body_velocity_m_s: [0.0; 3],
-                random_rms_m_s2: [0.0; 3],
-                random_bandwidth_hz: 1.0,
-                components: 16,
-                thrust_fraction: c,
-                drag_per_s: 0.0,
-            }),
-            ..SimParams::ideal()
-        };
+        let p = held_roll_with_thrust(c, 0.0);
         let f = run(&mut sim(&p, 1), 1)[0].accel_m_s2;
         let (s30, c30) = (0.5, 3f64.sqrt() / 2.0);
         let e = [
@@ -1042,13 +1031,9 @@ fn transport_and_thrust_terms_follow_their_formulas() {
     }
 }
 
-#[test]
-fn thrust_with_drag_settles_back_to_gravity() {
-    // A held 30 deg roll, thrust coupling c, drag k: v_d(t) = c a_T (1 - e^(-k t)) / k, so
-    // f(t) = C' (g_up + c a_T e^(-k t)) with a_T = g [0, -tan 30, 0] (ENU, body y left
-    // tilted down): the thrust reading at t = 0, gravity alone once the velocity settles.
-    let (c, k) = (0.8, 0.5);
-    let p = SimParams {
+/// An ideal board held at a 30 deg roll with thrust coupling `c` and drag `k` (1/s).
+fn held_roll_with_thrust(c: f64, k: f64) -> SimParams {
+    SimParams {
         initial_roll_deg: 30.0,
         linear_accel: Some(LinearAccelParams {
             body_velocity_m_s: [0.0; 3],
@@ -1059,7 +1044,16 @@ fn thrust_with_drag_settles_back_to_gravity() {
             drag_per_s: k,
         }),
         ..SimParams::ideal()
-    };
+    }
+}
+
+#[test]
+fn thrust_with_drag_settles_back_to_gravity() {
+    // A held 30 deg roll, thrust coupling c, drag k: v_d(t) = c a_T (1 - e^(-k t)) / k, so
+    // f(t) = C' (g_up + c a_T e^(-k t)) with a_T = g [0, -tan 30, 0] (ENU, body y left
+    // tilted down): the thrust reading at t = 0, gravity alone once the velocity settles.
+    let (c, k) = (0.8, 0.5);
+    let p = held_roll_with_thrust(c, k);
     let dt = 1.0 / p.sample_rate_hz;
     let st = run(&mut sim(&p, 1), 6000);
     let (s30, c30) = (0.5, 3f64.sqrt() / 2.0);
@@ -1448,14 +1442,7 @@ fn effect_keys_are_validated_with_their_full_names() {
     );
     check(
         SimParams {
-            linear_accel: Some(LinearAccelParams {
-                body_velocity_m_s: [0.0; 3],
-                random_rms_m_s2: [0.0; 3],
-                random_bandwidth_hz: 1.0,
-                components: 16,
-                thrust_fraction: 0.5,
-                drag_per_s: -0.1,
-            }),
+            linear_accel: held_roll_with_thrust(0.5, -0.1).linear_accel,
             ..SimParams::default()
         },
         "simulator.linear_accel.drag_per_s",

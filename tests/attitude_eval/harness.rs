@@ -209,6 +209,15 @@ impl ErrStats {
         }
     }
 
+    /// Adds the samples of `other` (RMS over both, maxima over both).
+    pub fn merge(&mut self, other: &ErrStats) {
+        self.n += other.n;
+        for i in 0..4 {
+            self.sum_sq[i] += other.sum_sq[i];
+            self.max[i] = self.max[i].max(other.max[i]);
+        }
+    }
+
     /// RMS roll, pitch, yaw, total, rad.
     pub fn rms(&self) -> [f64; 4] {
         self.sum_sq.map(|s| (s / (self.n.max(1)) as f64).sqrt())

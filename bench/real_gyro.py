@@ -5,8 +5,8 @@ quadrotor flights").
 
 Data, read in place (--data DIR or VGYRO_GYRO_DATA_DIR, the folder holding both sets):
 - `ansfl_xsens_dot_array/x_stat_{1..10}.csv.gz`: ten Xsens DOT units at rest, 120 Hz,
-  ~120 s on one clock (Engelsman, Stolero & Klein, "Experimental Evaluation of Multi-IMU
-  Array Performance", arXiv:2206.05937, github.com/ansfl/Multiple-MEMS-IMUs-Dataset);
+  ~120 s on one clock (Engelsman, Stolero & Klein, "Parametric and State Estimation of Stationary MEMS-IMUs:
+  A Tutorial", arXiv:2206.05937, github.com/ansfl/Multiple-MEMS-IMU-Estimation, commit 56ef771a);
 - `ansfl_quadrotor_mimu/<flight>/IMU_{1..4}.csv.gz`: four Xsens DOTs on a DJI Phantom 4
   (Hurwitz & Klein, arXiv:2310.13452, CC-BY-4.0).
 

@@ -25,7 +25,8 @@
 //!        |
 //!        v  bounded channel; full: drop + count (live) or wait (replay); the output
 //!        |  thread is woken per board second or half-full channel, not per sample
-//!  output thread "vgyro-output": replay CSV, per-second log lines, health line
+//!  output thread "vgyro-output": replay CSV, MCAP recording, per-second log lines,
+//!                                health line
 //!
 //!  filter thread --decimated samples, fits--+   output thread --health---+
 //!                                           v                            v
@@ -73,8 +74,8 @@
 //! - [`estimation`]: the pure core: [`estimation::fusion`] (first level, the virtual gyro),
 //!   [`estimation::attitude`] (second level), [`estimation::allan`] (Allan-variance engine),
 //!   [`estimation::online`] (online identification and guarded retune), mounting, units.
-//! - [`outputs`]: [`outputs::udp`] (datagrams) and [`outputs::telemetry`] (Rerun viewer
-//!   feed, health counters), side by side.
+//! - [`outputs`]: [`outputs::udp`] (datagrams), [`outputs::mcap`] (ROS 2 MCAP recording) and
+//!   [`outputs::telemetry`] (Rerun viewer feed, health counters), side by side.
 //! - [`sim`]: the pure simulated-board model (truth for every accuracy test) and
 //!   [`sim::board`], its byte stream on a file, stdout or a pseudo-terminal.
 //! - [`config`]: the TOML file, raw serde structs validated into typed values; errors

@@ -48,6 +48,17 @@ pub fn rerun_command(bin: &Path, home: &Path) -> Command {
         .env("XDG_DATA_HOME", home.join("data"))
         .env("XDG_CACHE_HOME", home.join("cache"))
         .env("RERUN_ANALYTICS", "0");
+    // The tests stop the viewer with SIGINT (it then flushes its --save file). A shell
+    // that starts the tests in the background without job control (`cargo test &` in a
+    // script) hands them SIGINT ignored, which exec keeps: reset it for the viewer.
+    // SAFETY: between fork and exec the closure only calls signal(2), which is
+    // async-signal-safe, and allocates nothing.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut c, || {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            Ok(())
+        });
+    }
     c
 }
 

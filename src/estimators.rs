@@ -185,19 +185,29 @@ impl EstimatorBank {
         self.n
     }
 
+    /// What the rate model holds fixed over retunes, for the logs: the configured
+    /// bandwidth (q_omega re-solved) or the configured q_omega (bandwidth moves).
+    pub fn rate_model_label(&self) -> String {
+        match self.settings.rate_model {
+            RateModel::BandwidthHz(f) => format!("bandwidth_hz = {f} (q_omega solved for it)"),
+            RateModel::QOmega(q) => format!("q_omega_rad2_per_s3 = {q:e} (bandwidth follows)"),
+        }
+    }
+
     /// The noise model in force.
     pub fn noise(&self) -> &ArrayNoise {
         &self.settings.noise
     }
 
     /// Retunes the Kalman filter and the optimal combination to a new noise model (same
-    /// gyros), keeping the filter's state and covariance; `q_omega` is kept as it is (the
-    /// tracking bandwidth moves with the noise, see the analysis logged at retune).
+    /// gyros), keeping the filter's state and covariance and the configured rate model:
+    /// with `[fusion] bandwidth_hz` q_omega is solved again for that bandwidth under the new
+    /// noise, so the tracking bandwidth holds; with `q_omega_rad2_per_s3` q_omega is kept
+    /// and the bandwidth moves with the noise (`analysis.bandwidth_hz` says where to).
     /// Allocates: call it at retune time, not per sample.
     pub fn retune(&mut self, noise: &ArrayNoise) -> Result<(), FusionError> {
         let mut settings = self.settings.clone();
         settings.noise = noise.clone();
-        settings.rate_model = RateModel::QOmega(self.q_omega);
         let mut next = EstimatorBank::new(&settings, &self.mounting, self.sample_period)?;
         match (&mut next.kalman, &self.kalman) {
             (Kalman::Aligned(new), Kalman::Aligned(old)) => new.take_state_of(old)?,

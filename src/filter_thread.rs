@@ -203,11 +203,11 @@ fn run(
                             let n =
                                 apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
                             retunes += n;
-                            send_fit(visual, src, &r, last_time[src], n > 0);
+                            send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
                         }
                     }
                     if let Some(h) = &settings.health {
-                        publish_health(h, &processors, &window_hist, output_drops, retunes);
+                        publish_health(h, &processors, &window_hist, output_drops, retunes, &banks);
                         window_hist = StepHistogram::default();
                     }
                 }
@@ -280,7 +280,7 @@ fn run(
             if let Some(r) = id.as_mut().and_then(Identifier::poll) {
                 let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
                 retunes += n;
-                send_fit(visual, src, &r, last_time[src], n > 0);
+                send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
             }
         }
         if let Some(u) = udp.as_mut() {
@@ -307,11 +307,11 @@ fn run(
         if let Some(r) = id.as_mut().and_then(Identifier::finish) {
             let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
             retunes += n;
-            send_fit(visual, src, &r, last_time[src], n > 0);
+            send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
         }
     }
     if let Some(h) = &settings.health {
-        publish_health(h, &processors, &window_hist, output_drops, retunes);
+        publish_health(h, &processors, &window_hist, output_drops, retunes, &banks);
     }
     for (src, p) in processors.iter_mut().enumerate() {
         if let Some(stats) = p.finish() {
@@ -397,7 +397,15 @@ fn send_fit(
     r: &FitResult,
     (t_s, host_ns): (f64, u64),
     retuned: bool,
+    bank: &BankState,
 ) {
+    let (bandwidth_hz, dc_gain) = match bank {
+        BankState::Running(b) => (
+            b.analysis.bandwidth_hz.unwrap_or(f64::NAN),
+            b.analysis.dc_gain,
+        ),
+        _ => (f64::NAN, f64::NAN),
+    };
     if let Some(v) = visual {
         v.push(VisualMsg::Fit(Box::new(FitTelemetry {
             source: src as u8,
@@ -406,6 +414,8 @@ fn send_fit(
             estimate: r.estimate.clone(),
             curves: r.curves.clone(),
             retuned,
+            bandwidth_hz,
+            dc_gain,
         })));
     }
 }
@@ -417,7 +427,16 @@ fn publish_health(
     window: &StepHistogram,
     output_drops: u64,
     retunes: u64,
+    banks: &[BankState],
 ) {
+    // The first running bank's bandwidth and DC gain (after its last retune).
+    if let Some(b) = banks.iter().find_map(|b| match b {
+        BankState::Running(b) => Some(b),
+        _ => None,
+    }) {
+        let a = &b.analysis;
+        h.set_filter_response(a.bandwidth_hz.unwrap_or(f64::NAN), a.dc_gain);
+    }
     let mut c = ProcessCounters::default();
     for p in processors {
         let pc = p.counters();
@@ -455,12 +474,20 @@ fn apply_fit(src: usize, r: &FitResult, bank: &mut BankState, retune: bool) -> u
                 .iter()
                 .map(|v| format!("{:.3}", v / crate::units::DEG_PER_H_PER_SQRT_H))
                 .collect();
+            let a = &b.analysis;
             tracing::info!(
                 source = src,
                 arw_deg_per_sqrt_h = %arw.join(","),
                 rrw_deg_per_h_per_sqrt_h = %rrw.join(","),
+                q_omega = b.q_omega,
+                rate_model = b.rate_model_label(),
+                bandwidth_hz = ?a.bandwidth_hz,
+                dc_gain = a.dc_gain,
                 "estimators retuned from the online noise estimate"
             );
+            if let Some(w) = &a.dc_gain_warning {
+                tracing::warn!(source = src, "{w}");
+            }
             1
         }
         Err(e) => {

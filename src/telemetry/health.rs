@@ -28,6 +28,21 @@ pub struct FilterHealth {
     /// only while this moves, `crate::notify`).
     pub passes: AtomicU64,
     pub retunes: AtomicU64,
+    /// -3 dB bandwidth of the Kalman virtual gyro in force (after the last retune), Hz,
+    /// as `f64::to_bits` (NaN: none yet, or above Nyquist).
+    pub bandwidth_hz_bits: AtomicU64,
+    /// Its DC gain, as `f64::to_bits` (NaN: none yet).
+    pub dc_gain_bits: AtomicU64,
+}
+
+impl FilterHealth {
+    /// Publishes the virtual gyro's bandwidth (Hz) and DC gain.
+    pub fn set_filter_response(&self, bandwidth_hz: f64, dc_gain: f64) {
+        self.bandwidth_hz_bits
+            .store(bandwidth_hz.to_bits(), Ordering::Relaxed);
+        self.dc_gain_bits
+            .store(dc_gain.to_bits(), Ordering::Relaxed);
+    }
 }
 
 /// One health period.
@@ -55,6 +70,10 @@ pub struct HealthSnapshot {
     pub invalid_gyro_samples: u64,
     pub output_drops: u64,
     pub retunes: u64,
+    /// Bandwidth of the Kalman virtual gyro in force, Hz (0 before a bank runs; NaN
+    /// above Nyquist), and its DC gain (0 before a bank runs).
+    pub bandwidth_hz: f64,
+    pub dc_gain: f64,
     /// Filter step time p99 over its last board second, us.
     pub filter_step_p99_us: f64,
     /// Host receive -> outputs sent (the filter thread's UDP send), p99 over the period,
@@ -142,6 +161,8 @@ impl HealthTracker {
             invalid_gyro_samples: f.invalid_gyro_samples.load(Ordering::Relaxed),
             output_drops: f.output_drops.load(Ordering::Relaxed),
             retunes: f.retunes.load(Ordering::Relaxed),
+            bandwidth_hz: f64::from_bits(f.bandwidth_hz_bits.load(Ordering::Relaxed)),
+            dc_gain: f64::from_bits(f.dc_gain_bits.load(Ordering::Relaxed)),
             filter_step_p99_us: f.step_p99_ns.load(Ordering::Relaxed) as f64 * 1e-3,
             output_lag_p99_ms: lag,
             visual_drops,
@@ -178,6 +199,9 @@ impl HealthSnapshot {
             disconnects = self.disconnects,
             step_p99_us = format_args!("{:.1}", self.filter_step_p99_us),
             output_lag_p99_ms = format_args!("{:.2}", self.output_lag_p99_ms),
+            retunes = self.retunes,
+            bandwidth_hz = format_args!("{:.3}", self.bandwidth_hz),
+            dc_gain = format_args!("{:.6}", self.dc_gain),
             "health"
         );
     }

@@ -84,6 +84,10 @@ pub struct FitTelemetry {
     pub estimate: Option<NoiseEstimate>,
     pub curves: Vec<AllanCurve>,
     pub retuned: bool,
+    /// The Kalman virtual gyro in force after this fit (and its retune, if any): -3 dB
+    /// bandwidth, Hz (NaN above Nyquist or without estimators), and DC gain (NaN without).
+    pub bandwidth_hz: f64,
+    pub dc_gain: f64,
 }
 
 /// What the Rerun thread is fed.

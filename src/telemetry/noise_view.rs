@@ -48,7 +48,7 @@ pub(super) fn log_fit(rec: &RecordingStream, f: &FitTelemetry, noise_named: &mut
         ));
         log_err(rec.log(
             format!("{p}{}", ent::NOISE_TABLE),
-            &rerun::TextDocument::from_markdown(noise_table(e, f.t_s, f.retuned)),
+            &rerun::TextDocument::from_markdown(noise_table(e, f)),
         ));
         for (path, m) in [(ent::RHO_N, &e.rho_n), (ent::RHO_B, &e.rho_b)] {
             if m.len() == n * n && n > 1 {
@@ -99,8 +99,12 @@ pub(super) fn log_fit(rec: &RecordingStream, f: &FitTelemetry, noise_named: &mut
         log_err(
             rec.log(
                 format!("{p}{}", ent::EVENTS),
-                &rerun::TextLog::new("estimators retuned from the online noise estimate")
-                    .with_level(rerun::TextLogLevel::INFO),
+                &rerun::TextLog::new(format!(
+                    "estimators retuned from the online noise estimate: bandwidth {:.3} Hz, \
+                     DC gain {:.6}",
+                    f.bandwidth_hz, f.dc_gain
+                ))
+                .with_level(rerun::TextLogLevel::INFO),
             ),
         );
     }
@@ -145,7 +149,8 @@ pub(super) fn log_allan_grid(rec: &RecordingStream) {
 }
 
 /// The current noise model as a markdown table (the "Noise model" panel).
-fn noise_table(e: &crate::online::NoiseEstimate, t_s: f64, retuned: bool) -> String {
+fn noise_table(e: &crate::online::NoiseEstimate, f: &FitTelemetry) -> String {
+    let (t_s, retuned) = (f.t_s, f.retuned);
     use crate::allan::Estimate;
     let fmt = |v: &Estimate, unit: f64| match *v {
         Estimate::Estimate { value, sigma } => format!("{:.4} ± {:.4}", value / unit, sigma / unit),
@@ -157,6 +162,15 @@ fn noise_table(e: &crate::online::NoiseEstimate, t_s: f64, retuned: bool) -> Str
         e.stationary_s,
         e.runs,
         if retuned { "; the estimators were retuned from it" } else { "" }
+    );
+    s.insert_str(
+        s.find("| gyro |").unwrap_or(0),
+        &format!(
+            "Kalman virtual gyro in force: bandwidth {:.3} Hz, DC gain {:.6}. Values with ± \
+             are measured (68 % intervals); `<` marks an upper bound the data allow, never \
+             applied upwards.\n\n",
+            f.bandwidth_hz, f.dc_gain
+        ),
     );
     for (i, g) in e.gyros.iter().enumerate() {
         s.push_str(&format!(

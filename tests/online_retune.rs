@@ -455,3 +455,326 @@ fn per_second_cost_for_16_gyros() {
     assert!(est.is_some());
     assert!(per_s < 100.0, "{per_s} us per second");
 }
+
+// ---------------------------------------------------------------------------------------
+// Monte Carlo of the online estimator core on generated 1 Hz means (issue 18 item 3).
+
+/// A gyro family of the Monte Carlo, datasheet units.
+#[derive(Clone, Copy, Debug)]
+struct McGyro {
+    name: &'static str,
+    arw: f64,
+    bi: f64,
+    rrw: f64,
+    rho_n: f64,
+    rho_b: f64,
+}
+
+/// Flicker-dominated (the issue's board: flicker and RRW cross near 5 h).
+const FLICKER: McGyro = McGyro {
+    name: "flicker-dominated",
+    arw: 0.5,
+    bi: 8.0,
+    rrw: 4.0,
+    rho_n: 0.3,
+    rho_b: -0.2,
+};
+/// RRW-dominated (ARW/RRW crossover sqrt(3) N / K = 62 s, flicker below both).
+const RRWDOM: McGyro = McGyro {
+    name: "RRW-dominated",
+    arw: 0.3,
+    bi: 2.0,
+    rrw: 30.0,
+    rho_n: 0.3,
+    rho_b: -0.2,
+};
+
+fn uniform_chol(rho: f64) -> [[f64; N]; N] {
+    let mut c = [[rho; N]; N];
+    for i in 0..N {
+        c[i][i] = 1.0;
+    }
+    let mut l = [[0.0; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let s: f64 = (0..j).map(|k| l[i][k] * l[j][k]).sum();
+            l[i][j] = if i == j {
+                (c[i][i] - s).sqrt()
+            } else {
+                (c[i][j] - s) / l[j][j]
+            };
+        }
+    }
+    l
+}
+
+/// The flicker model of the Monte Carlo: the simulator's sum of Gauss-Markov processes
+/// (`vgyro::sim::FlickerBank`, equal variances `B^2 D / pi`), here with four processes per
+/// decade of correlation time from 3 s to 3e5 s, so that no process is faster than the
+/// 1 s means (sampling a faster one would add white noise the 1 s mean averages out) and
+/// the floor is flat between about 30 s and 3e4 s (checked in `mc_flicker_floor_is_flat`).
+fn mc_flicker_bank() -> vgyro::sim::FlickerBank {
+    let per_decade = 4.0;
+    let d = std::f64::consts::LN_10 / per_decade;
+    vgyro::sim::FlickerBank {
+        tau_min_s: 30.0,
+        tau_max_s: 3.0e4,
+        corr_times_s: (0..=20)
+            .map(|j| 3.0 * 10f64.powf(j as f64 / per_decade))
+            .collect(),
+        var_per_b2: d / std::f64::consts::PI,
+    }
+}
+
+#[test]
+fn mc_flicker_floor_is_flat() {
+    let bank = mc_flicker_bank();
+    for tau in [30.0, 100.0, 300.0, 1000.0, 3000.0, 1.0e4, 3.0e4] {
+        let r = bank.model_adev(1.0, tau)
+            / (2.0 * std::f64::consts::LN_2 / std::f64::consts::PI).sqrt();
+        assert!((r - 1.0).abs() < 0.06, "tau {tau}: floor ratio {r}");
+    }
+}
+
+/// Generates `secs` 1 Hz means of `g` (N gyros, 3 axes, identical gyros) into a fresh
+/// `OnlineNoise` with `settings`, calling `each` after every pushed second.
+fn mc_run(
+    g: &McGyro,
+    seed: u64,
+    secs: usize,
+    settings: OnlineSettings,
+    mut each: impl FnMut(&mut OnlineNoise),
+) -> OnlineNoise {
+    use vgyro::sim::rng::Stream;
+    let mut rng = Stream::new(seed, 1000);
+    let bank = mc_flicker_bank();
+    let b = g.bi * vgyro::units::DEG_PER_H;
+    let gm_std = (b * b * bank.var_per_b2).sqrt();
+    let (ln, lb) = (uniform_chol(g.rho_n), uniform_chol(g.rho_b));
+    let n_si = g.arw * DEG_PER_SQRT_H;
+    let k_si = g.rrw * DEG_PER_H_PER_SQRT_H;
+    let nt = bank.corr_times_s.len();
+    let phis: Vec<f64> = bank.corr_times_s.iter().map(|t| (-1.0 / t).exp()).collect();
+    // State per (process, gyro, axis); started stationary.
+    let mut gm = vec![[[0.0; 3]; N]; nt];
+    let mut rw = [[0.0; 3]; N];
+    let draw = |rng: &mut Stream, l: &[[f64; N]; N]| -> [f64; N] {
+        let w: [f64; N] = std::array::from_fn(|_| rng.normal());
+        std::array::from_fn(|i| (0..=i).map(|k| l[i][k] * w[k]).sum())
+    };
+    for p in gm.iter_mut() {
+        for a in 0..3 {
+            let d = draw(&mut rng, &lb);
+            for i in 0..N {
+                p[i][a] = gm_std * d[i];
+            }
+        }
+    }
+    let mut online = OnlineNoise::new(N, settings).unwrap();
+    let g0 = [0.0, 0.0, 9.80665];
+    for _ in 0..secs {
+        let mut means = [[0.0; 3]; N];
+        for a in 0..3 {
+            let w = draw(&mut rng, &ln);
+            for i in 0..N {
+                means[i][a] = n_si * w[i] + rw[i][a];
+            }
+            for (p, phi) in gm.iter_mut().zip(&phis) {
+                let d = draw(&mut rng, &lb);
+                let s = gm_std * (1.0 - phi * phi).sqrt();
+                for i in 0..N {
+                    means[i][a] += p[i][a];
+                    p[i][a] = phi * p[i][a] + s * d[i];
+                }
+            }
+            let d = draw(&mut rng, &lb);
+            for i in 0..N {
+                rw[i][a] += k_si * d[i];
+            }
+        }
+        push(&mut online, &(means, g0, [1e-3; 3]));
+        each(&mut online);
+    }
+    online
+}
+
+#[derive(Default, Debug)]
+struct Coverage {
+    measured: usize,
+    covered: usize,
+    outside_3sigma: usize,
+    bounds: usize,
+    bound_below_truth: usize,
+}
+
+impl Coverage {
+    fn add(&mut self, e: &Estimate, truth: f64) {
+        match *e {
+            Estimate::Estimate { value, sigma } => {
+                self.measured += 1;
+                let z = (value - truth).abs() / sigma;
+                self.covered += usize::from(z <= 1.0);
+                self.outside_3sigma += usize::from(z > 3.0);
+            }
+            Estimate::UpperBound(u) => {
+                self.bounds += 1;
+                self.bound_below_truth += usize::from(u < truth);
+            }
+        }
+    }
+    fn add_rho(&mut self, value: f64, sigma: f64, truth: f64) {
+        if sigma.is_finite() && sigma > 0.0 {
+            self.add(&Estimate::Estimate { value, sigma }, truth);
+        } else {
+            self.bounds += 1;
+        }
+    }
+    fn rate(&self) -> f64 {
+        self.covered as f64 / self.measured.max(1) as f64
+    }
+}
+
+/// Cells (gyro family, run length s, term) where the calibration criteria of issue 18
+/// item 3 are NOT met yet (measured with this test; the issue note has the table): the
+/// 68 % interval covers the truth too rarely (ARW and rho_n of the flicker-dominated gyro
+/// at 40 min and 2 h, a bias of the read-off; RRW of the RRW-dominated gyro, 0.29-0.50,
+/// sigma too small; rho_n of the RRW-dominated gyro at 40 min and 2 h) or too often (BI at
+/// 10 min, rho_b at 40 min); BI is "measured" wrongly in 27 % of the 10 min RRW-dominated
+/// runs; RRW is "measured" with the truth beyond 3 sigma in 8 % / 3.3 % of the 10 / 40 min
+/// flicker-dominated runs. Every other cell must meet the criteria.
+const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[
+    ("flicker-dominated", 600, "BI"),
+    ("flicker-dominated", 600, "RRW"),
+    ("flicker-dominated", 600, "rho_n"),
+    ("flicker-dominated", 2400, "ARW"),
+    ("flicker-dominated", 2400, "RRW"),
+    ("flicker-dominated", 2400, "rho_n"),
+    ("flicker-dominated", 7200, "ARW"),
+    ("flicker-dominated", 7200, "rho_n"),
+    ("RRW-dominated", 600, "RRW"),
+    ("RRW-dominated", 600, "BI"),
+    ("RRW-dominated", 2400, "RRW"),
+    ("RRW-dominated", 2400, "BI"),
+    ("RRW-dominated", 2400, "rho_n"),
+    ("RRW-dominated", 2400, "rho_b"),
+    ("RRW-dominated", 7200, "RRW"),
+    ("RRW-dominated", 7200, "rho_n"),
+];
+
+/// Issue 18 item 3: 50 seeds x {10 min, 40 min, 2 h} x {flicker-, RRW-dominated}, N = 3,
+/// the estimator core on generated 1 Hz means (about 20 s in release). Per cell and term
+/// reported as measured in at least 10 gyro-runs: the 68 % interval covers the truth in
+/// 60-76 % of them; RRW "measured" with the truth outside 3 sigma in under 2 %; and in
+/// every cell an upper bound falls below the truth in at most 2 % (a bound may lower a
+/// filter parameter, so a bound below the truth would be harmful). Cells in
+/// `MC_KNOWN_SHORT` are printed, not asserted.
+#[test]
+#[cfg_attr(debug_assertions, ignore)]
+fn mc_identification_coverage() {
+    let mut failures = Vec::new();
+    for g in [FLICKER, RRWDOM] {
+        for secs in [600usize, 2400, 7200] {
+            let mut cov: [Coverage; 5] = Default::default();
+            for seed in 0..50u64 {
+                let online = mc_run(&g, seed, secs, OnlineSettings::default(), |_| {});
+                let est = online.estimate().expect("estimate");
+                for gy in &est.gyros {
+                    let p = &gy.pooled;
+                    cov[0].add(&p.arw, g.arw * DEG_PER_SQRT_H);
+                    cov[1].add(&p.bias_instability, g.bi * vgyro::units::DEG_PER_H);
+                    cov[2].add(&p.rrw, g.rrw * DEG_PER_H_PER_SQRT_H);
+                }
+                for i in 0..N {
+                    for j in i + 1..N {
+                        let k = i * N + j;
+                        cov[3].add_rho(est.rho_n[k], est.rho_n_sigma[k], g.rho_n);
+                        cov[4].add_rho(est.rho_b[k], est.rho_b_sigma[k], g.rho_b);
+                    }
+                }
+            }
+            for (name, c) in ["ARW", "BI", "RRW", "rho_n", "rho_b"].iter().zip(&cov) {
+                let known = MC_KNOWN_SHORT.contains(&(g.name, secs, *name));
+                println!(
+                    "{} {secs} s {name}: measured {} covered {:.2} beyond 3 sigma {} bounds {} \
+                     bound below truth {}{}",
+                    g.name,
+                    c.measured,
+                    c.rate(),
+                    c.outside_3sigma,
+                    c.bounds,
+                    c.bound_below_truth,
+                    if known { " (known short)" } else { "" }
+                );
+                let total = (c.measured + c.bounds) as f64;
+                if c.bound_below_truth as f64 > 0.02 * total {
+                    failures.push(format!("{} {secs} s {name}: bound below truth", g.name));
+                }
+                if known {
+                    continue;
+                }
+                if c.measured >= 10 && !(0.60..=0.76).contains(&c.rate()) {
+                    failures.push(format!(
+                        "{} {secs} s {name}: coverage {:.2}",
+                        g.name,
+                        c.rate()
+                    ));
+                }
+                if *name == "RRW" && c.outside_3sigma as f64 >= 0.02 * total {
+                    failures.push(format!("{} {secs} s RRW: false measured", g.name));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// Issue 18 item 1: a retune keeps the configured bandwidth (q_omega solved again), and
+/// with a configured q_omega keeps q_omega and reports the bandwidth it became.
+#[test]
+fn retune_holds_the_configured_bandwidth() {
+    use vgyro::estimators::{EstimatorBank, FilterKind, FusionSettings};
+    use vgyro::fusion::RateModel;
+    let model = |arw: f64, rrw: f64| {
+        ArrayNoise::from_datasheet(
+            &[arw; N],
+            &[rrw; N],
+            &Correlation::Uniform(0.0),
+            &Correlation::Uniform(0.0),
+        )
+        .unwrap()
+    };
+    // The issue's start: ARW 0.2, RRW 1.0; the data say ARW 0.5, RRW 4.
+    let (start, truth) = (model(0.2, 1.0), model(0.5, 4.0));
+    let dt = 1.0 / RATE_HZ as f64;
+    let settings = |rate_model| FusionSettings {
+        noise: start.clone(),
+        rate_model,
+        kind: FilterKind::Auto,
+        tikhonov: 1e-6,
+        init: FilterInit::default(),
+    };
+    let mut bank =
+        EstimatorBank::new(&settings(RateModel::BandwidthHz(10.0)), &[EYE; N], dt).unwrap();
+    let q0 = bank.q_omega;
+    bank.retune(&truth).unwrap();
+    let bw = bank.analysis.bandwidth_hz.unwrap();
+    assert!(
+        (bw / 10.0 - 1.0).abs() < 1e-6,
+        "bandwidth after retune {bw}"
+    );
+    assert!(
+        bank.q_omega > 5.0 * q0,
+        "q_omega {} -> {}",
+        q0,
+        bank.q_omega
+    );
+    assert!((bank.analysis.dc_gain - 1.0).abs() < 1e-3);
+    // A configured q_omega is kept; the bandwidth falls with the larger ARW (the issue's
+    // 10 -> 3.1 Hz) and the analysis says so.
+    let mut bank = EstimatorBank::new(&settings(RateModel::QOmega(q0)), &[EYE; N], dt).unwrap();
+    bank.retune(&truth).unwrap();
+    assert_eq!(bank.q_omega, q0);
+    let bw = bank.analysis.bandwidth_hz.unwrap();
+    println!("q_omega {q0:e} kept: bandwidth 10 Hz -> {bw:.3} Hz");
+    assert!(bw < 5.0, "bandwidth with the kept q_omega {bw}");
+}

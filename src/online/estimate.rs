@@ -4,7 +4,38 @@
 //! K_i per gyro), and the cross-gyro correlations.
 //!
 //! Usable cluster sizes: those with more than `2m` pooled terms (Stable32's `m <= M/4` for
-//! one run). Auto-curves are fitted with [`fit_noise`] twice: first with white-FM edf
+//! one run).
+//!
+//! Measured or bound (issue 18). The five-term fit alone over-claims: overlapping Allan
+//! points are strongly correlated, so its covariance is optimistic (a Monte Carlo over 50
+//! seeds covered the truth with its 68 % intervals in 13-53 % of the runs), and a long-tau
+//! rise of flicker or of a few noisy points becomes a "measured" RRW. So each of N, B, K
+//! (what the filter model can use) goes through this rule, per curve:
+//!
+//! 1. Start from the terms the fit gives a positive coefficient; refit only those by
+//!    weighted least squares (model weights `Var(AVAR) = 2 AVAR^2 / edf`); a term that
+//!    comes out negative leaves the set, and the refit repeats.
+//! 2. Read-off (IEEE Std 952-1997 Annex C; El-Sheimy, Hou and Niu, IEEE Trans. Instrum.
+//!    Meas. 57(1), 2008): among the Allan points where the term has at least half of the
+//!    model AVAR (its contribution exceeds all the others') and at least 9 independent
+//!    clusters (relative ADEV error `1 / sqrt(2 (M - 1))` <= 25 %), take the one whose
+//!    relative error `sqrt(2 / edf) / share` is smallest (edf: NIST SP 1065 for the term's
+//!    alpha, summed over runs and pooled axes). There the coefficient is `(AVAR - others) /
+//!    basis`, standard error `AVAR_model sqrt(2 / edf) / basis`.
+//! 3. The term is *measured* when that coefficient exceeds twice its standard error;
+//!    otherwise the least resolved term leaves the set and the loop repeats from 1.
+//! 4. A term outside the set is an *upper bound*: the smallest, over the points, of the
+//!    95 % upper confidence limit of the AVAR divided by the term's basis (no other term
+//!    is subtracted, so a misfit cannot push the bound below the data).
+//!
+//! Correlations follow their terms: rho_n (rho_b) is reported only when N (K) is measured
+//! for both gyros, with the larger of the pair fit's sigma and Fisher's `(1 - rho^2) /
+//! sqrt(n)` at the point where the term dominates both curves (`n` from its edf and share
+//! as in step 2); otherwise 0 with an infinite sigma. The retune ([`super::retune`]) moves
+//! a scale parameter to a measured value, lowers it to a bound that is below it, never
+//! raises it to a bound, and moves a correlation only when its sigma is small enough.
+//! How well this is calibrated, and where it is not yet: `tests/online_retune.rs`,
+//! `mc_identification_coverage`. Auto-curves are fitted with [`fit_noise`] twice: first with white-FM edf
 //! everywhere, then with the edf of the term that the first fit says dominates at each tau
 //! (alpha 0 ARW, -1 BI, -2 RRW). Pooling over axes averages the three AVARs and adds their
 //! edf (axes are independent in the model).
@@ -81,6 +112,8 @@ struct Point {
     avar: f64,
     /// edf for alpha 0, -1, -2.
     edf: [f64; 3],
+    /// Non-overlapping clusters of length tau in the data, summed over runs and curves.
+    clusters: f64,
 }
 
 fn usable(acc: &SegmentedCovariance) -> Vec<usize> {
@@ -99,8 +132,11 @@ fn curve(accs: &[&SegmentedCovariance], idxs: &[usize], i: usize, j: usize) -> V
             let m = accs[0].cluster_sizes()[idx];
             let mut avar = 0.0;
             let mut edf = [0.0; 3];
+            let mut clusters = 0.0;
             for a in accs {
                 avar += a.avar(idx, i, j)?;
+                // terms = samples - 2m + 1 per run: samples / m = terms / m + 2 (one run).
+                clusters += a.terms(idx) as f64 / m as f64 + 2.0 * a.runs().max(1) as f64;
                 for (e, alpha) in edf.iter_mut().zip([0, -1, -2]) {
                     *e += a.edf(idx, alpha);
                 }
@@ -110,6 +146,7 @@ fn curve(accs: &[&SegmentedCovariance], idxs: &[usize], i: usize, j: usize) -> V
                 m,
                 avar: avar / accs.len() as f64,
                 edf,
+                clusters,
             })
         })
         .collect()
@@ -173,6 +210,201 @@ fn terms_of(fit: &NoiseFit) -> TermEstimates {
         bias_instability: fit.params.b,
         rrw: fit.params.k,
     }
+}
+
+/// The filter-model terms N, B, K: their index in the five-term coefficients and the
+/// index of their alpha in a point's edf triple.
+const TERMS: [(usize, usize); 3] = [(1, 0), (2, 1), (3, 2)];
+
+/// Smallest share of the model AVAR a term must have at the point that measures it.
+const MIN_SHARE: f64 = 0.5;
+/// Largest relative standard error of a measured coefficient (c > 2 sigma_c).
+const MAX_REL_SIGMA: f64 = 0.5;
+/// Fewest independent clusters at the point that measures a term: with M clusters the
+/// Allan deviation's relative error is about `1 / sqrt(2 (M - 1))` (IEEE Std 952-1997
+/// Annex C), 25 % at M = 9.
+const MIN_CLUSTERS: f64 = 9.0;
+/// Confidence of the Allan-point intervals behind an upper bound.
+const BOUND_LEVEL: f64 = 0.95;
+
+/// Value of term `t` (0 N, 1 B, 2 K) in the model AVAR at `tau` for coefficients `c`.
+fn term_avar(c: &[f64; 5], t: usize, tau: f64) -> f64 {
+    model_terms(c, tau)[TERMS[t].0]
+}
+
+/// Read-off of term `t` at its most informative Allan point (module doc, "Measured or
+/// bound"): among the points where the model `c` gives the term at least `MIN_SHARE` of
+/// the AVAR, the one with the smallest model relative error `sqrt(2 / edf) / share`; there
+/// the coefficient is `(AVAR - others) / basis` with standard error
+/// `model AVAR sqrt(2 / edf) / basis`. `None` when no point has the term dominant.
+fn read_off(pts: &[Point], c: &[f64; 5], t: usize) -> Option<(f64, f64)> {
+    let basis = |tau: f64| [1.0 / tau, TWO_LN2_OVER_PI, tau / 3.0][t];
+    let best = pts
+        .iter()
+        .filter_map(|p| {
+            let total: f64 = model_terms(c, p.tau).iter().sum();
+            let share = term_avar(c, t, p.tau) / total;
+            let edf = p.edf[dominant(c, p.tau)];
+            (share >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS)
+                .then(|| ((2.0 / edf).sqrt() / share, p, total, edf))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    let (_, p, total, edf) = best;
+    let others = total - term_avar(c, t, p.tau);
+    let b = basis(p.tau);
+    Some(((p.avar - others) / b, total * (2.0 / edf).sqrt() / b))
+}
+
+/// Weighted least squares of the terms in `set` (bits of 0 N, 1 B, 2 K) with weights from
+/// the model `c` (IRLS, three passes); `Err(Some(t))` when term `t` comes out negative
+/// (the most negative relative to its basis at the longest tau), `Err(None)` if singular.
+fn refit(pts: &[Point], c: &[f64; 5], set: u8) -> Result<[f64; 5], Option<usize>> {
+    let cols: Vec<usize> = (0..3).filter(|t| set & (1 << t) != 0).collect();
+    if cols.is_empty() {
+        return Ok([0.0; 5]);
+    }
+    let mut model = *c;
+    for _ in 0..3 {
+        let rows: Vec<([f64; 3], f64, f64)> = pts
+            .iter()
+            .map(|p| {
+                let basis = [1.0 / p.tau, TWO_LN2_OVER_PI, p.tau / 3.0];
+                let mut x = [0.0; 3];
+                for (k, &t) in cols.iter().enumerate() {
+                    x[k] = basis[t];
+                }
+                let m: f64 = model_terms(&model, p.tau)
+                    .iter()
+                    .sum::<f64>()
+                    .max(0.1 * p.avar);
+                let edf = p.edf[dominant(&model, p.tau)].max(1.0);
+                (x, p.avar, 1.0 / (m * (2.0 / edf).sqrt()))
+            })
+            .collect();
+        let (beta, _) = wls(&rows, cols.len()).ok_or(None)?;
+        let negative = cols
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| beta[k] <= 0.0)
+            .min_by(|a, b| beta[a.0].total_cmp(&beta[b.0]))
+            .map(|(_, &t)| t);
+        if let Some(t) = negative {
+            return Err(Some(t));
+        }
+        let mut next = [0.0; 5];
+        for (k, &t) in cols.iter().enumerate() {
+            next[TERMS[t].0] = beta[k];
+        }
+        model = next;
+    }
+    Ok(model)
+}
+
+/// Upper bound of term `t` (its sqrt, SI): every term is non-negative, so at every point
+/// the term is at most the upper `BOUND_LEVEL` limit of the measured AVAR (nothing is
+/// subtracted: a misfit of the other terms cannot push the bound below the data).
+fn upper_bound(pts: &[Point], c: &[f64; 5], t: usize) -> f64 {
+    let basis = |tau: f64| [1.0 / tau, TWO_LN2_OVER_PI, tau / 3.0][t];
+    let coef = pts
+        .iter()
+        .filter_map(|p| {
+            let edf = p.edf[dominant(c, p.tau)];
+            let (_, hi) = confidence_bounds(p.avar.max(0.0).sqrt(), edf, BOUND_LEVEL).ok()?;
+            Some(hi * hi / basis(p.tau))
+        })
+        .fold(f64::INFINITY, f64::min);
+    if coef.is_finite() {
+        coef.sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The measured-or-bound rule of the module doc on one curve: N, B, K and the
+/// coefficients (Q and R zero) of the refit on the measured terms, with the relative
+/// standard error of each measured coefficient (infinity for a bound).
+fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3]) {
+    let mut set: u8 = (0..3)
+        .filter(|&t| fit.coeffs[TERMS[t].0] > 0.0)
+        .fold(0, |s, t| s | (1 << t));
+    let mut c = fit.coeffs;
+    let mut rel = [f64::INFINITY; 3];
+    let mut ro: [Option<(f64, f64)>; 3] = [None; 3];
+    loop {
+        let next = match refit(pts, &c, set) {
+            Ok(next) => next,
+            // A negative coefficient: that term is not in the data.
+            Err(Some(t)) => {
+                set &= !(1 << t);
+                continue;
+            }
+            // Singular: keep the shortest-tau term only, or nothing.
+            Err(None) => match (0..3).find(|t| set & (1 << t) != 0) {
+                Some(t) if set != 1 << t => {
+                    set = 1 << t;
+                    continue;
+                }
+                _ => {
+                    set = 0;
+                    break;
+                }
+            },
+        };
+        c = next;
+        ro = [0, 1, 2].map(|t| {
+            if set & (1 << t) != 0 {
+                read_off(pts, &c, t)
+            } else {
+                None
+            }
+        });
+        rel = ro.map(|r| match r {
+            Some((v, s)) if v > 0.0 => s / v,
+            _ => f64::INFINITY,
+        });
+        // The least resolved term of the set, if any fails the rule.
+        let worst = (0..3)
+            .filter(|&t| set & (1 << t) != 0 && (rel[t] >= MAX_REL_SIGMA || rel[t].is_nan()))
+            .max_by(|&a, &b| rel[a].total_cmp(&rel[b]));
+        match worst {
+            Some(t) => set &= !(1 << t),
+            None => break,
+        }
+    }
+    if set == 0 {
+        c = [0.0; 5];
+    }
+    let est = |t: usize| -> Estimate {
+        if let (true, Some((coef, _))) = (set & (1 << t) != 0, ro[t]) {
+            let value = coef.sqrt();
+            Estimate::Estimate {
+                value,
+                sigma: 0.5 * rel[t] * value,
+            }
+        } else {
+            Estimate::UpperBound(upper_bound(pts, &c, t))
+        }
+    };
+    let terms = TermEstimates {
+        arw: est(0),
+        bias_instability: est(1),
+        rrw: est(2),
+    };
+    (terms, c, rel)
+}
+
+/// The five-term fit, then the rule: the fit's terms and coefficients replaced by the
+/// resolved ones (what the pair fits and the retune see).
+fn fit_resolved(pts: &[Point], level: f64) -> Option<(NoiseFit, [f64; 3])> {
+    let mut fit = fit_auto(pts, level)?;
+    let (terms, c, rel) = resolve(pts, &fit);
+    fit.params.n = terms.arw;
+    fit.params.b = terms.bias_instability;
+    fit.params.k = terms.rrw;
+    fit.params.q = Estimate::UpperBound(fit.params.q.value());
+    fit.params.r = Estimate::UpperBound(fit.params.r.value());
+    fit.coeffs = c;
+    Some((fit, rel))
 }
 
 /// Weighted LS of `y = X beta` for up to three columns; returns (beta, covariance) with
@@ -316,6 +548,27 @@ fn fit_pair(
     Some((rn, sn, rb, sb))
 }
 
+/// Read-off standard error of a correlation of term `t` (0 N, 2 K) of gyros i, j: Fisher's
+/// `(1 - rho^2) / sqrt(n)` with `n` the effective sample count `edf` at the point where
+/// the term dominates both auto curves most clearly, discounted by its share (module doc).
+fn pair_sigma(pts: &[Point], fi: &NoiseFit, fj: &NoiseFit, t: usize, rho: f64) -> f64 {
+    let rel = pts
+        .iter()
+        .filter_map(|p| {
+            let share = |f: &NoiseFit| {
+                let total: f64 = model_terms(&f.coeffs, p.tau).iter().sum();
+                term_avar(&f.coeffs, t, p.tau) / total
+            };
+            let s = share(fi).min(share(fj));
+            let a = dominant(&fi.coeffs, p.tau).max(dominant(&fj.coeffs, p.tau));
+            let edf = p.edf[a];
+            (s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS)
+                .then(|| (2.0 / edf).sqrt() / s)
+        })
+        .fold(f64::INFINITY, f64::min);
+    (1.0 - rho * rho) * rel / std::f64::consts::SQRT_2
+}
+
 fn raw_corr(acc: &SegmentedCovariance, idx: usize, n: usize) -> Vec<f64> {
     let mut c = vec![0.0; n * n];
     for i in 0..n {
@@ -353,10 +606,10 @@ pub(crate) fn estimate(
         let mut axes = Vec::with_capacity(3);
         for acc in accs {
             let pts = curve(&[acc], &idxs, g, g);
-            axes.push(terms_of(&fit_auto(&pts, level)?));
+            axes.push(terms_of(&fit_resolved(&pts, level)?.0));
         }
         let pts = curve(&all, &idxs, g, g);
-        let fit = fit_auto(&pts, level)?;
+        let (fit, _) = fit_resolved(&pts, level)?;
         gyros.push(GyroNoise {
             axes: [axes[0], axes[1], axes[2]],
             pooled: terms_of(&fit),
@@ -378,15 +631,21 @@ pub(crate) fn estimate(
             else {
                 continue;
             };
-            if rn.is_finite() {
+            let measured = |t: usize| {
+                let m = |f: &NoiseFit| {
+                    let e = [f.params.n, f.params.b, f.params.k][t];
+                    matches!(e, Estimate::Estimate { .. })
+                };
+                m(fi) && m(fj)
+            };
+            let pi = &pooled_pts[i];
+            if rn.is_finite() && measured(0) {
                 rho_n[i * n + j] = rn;
-                rho_n_sigma[i * n + j] = sn;
+                rho_n_sigma[i * n + j] = sn.max(pair_sigma(pi, fi, fj, 0, rn));
             }
-            let k_measured = matches!(fi.params.k, Estimate::Estimate { .. })
-                && matches!(fj.params.k, Estimate::Estimate { .. });
-            if rb.is_finite() && k_measured {
+            if rb.is_finite() && measured(2) {
                 rho_b[i * n + j] = rb;
-                rho_b_sigma[i * n + j] = sb;
+                rho_b_sigma[i * n + j] = sb.max(pair_sigma(pi, fi, fj, 2, rb));
             }
             for (m, s) in [
                 (&mut rho_n, &mut rho_n_sigma),

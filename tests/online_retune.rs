@@ -778,3 +778,274 @@ fn retune_holds_the_configured_bandwidth() {
     println!("q_omega {q0:e} kept: bandwidth 10 Hz -> {bw:.3} Hz");
     assert!(bw < 5.0, "bandwidth with the kept q_omega {bw}");
 }
+
+// ---------------------------------------------------------------------------------------
+// Issue 18 item 4: the same estimator on real static data (docs/real/IDENTIFICATION.md).
+
+/// The folder of the gyro data sets from `VGYRO_GYRO_DATA_DIR` (as `tests/ansfl.rs`):
+/// `None` (skip, with a message) when unset, a failure when unset under CI.
+fn gyro_data_dir() -> Option<std::path::PathBuf> {
+    let Some(root) = std::env::var_os("VGYRO_GYRO_DATA_DIR") else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "VGYRO_GYRO_DATA_DIR is not set under CI: point it at the folder of the gyro data sets"
+        );
+        eprintln!("skipping: set VGYRO_GYRO_DATA_DIR to the folder of the gyro data sets");
+        return None;
+    };
+    let root = std::path::PathBuf::from(root);
+    for sub in ["ansfl_xsens_dot_array", "imucalibration_mpu6050"] {
+        assert!(root.join(sub).is_dir(), "{}: no {sub}/", root.display());
+    }
+    Some(root)
+}
+
+/// Per-second means of one IMU (gyro rad/s, accel mean and std): `samples` of (gyro,
+/// accel) at `rate_hz`, a partial last second dropped, rows with a non-finite value
+/// skipped (counted).
+fn seconds_of(
+    samples: &[([f64; 3], [f64; 3])],
+    rate_hz: usize,
+) -> Vec<([f64; 3], [f64; 3], [f64; 3])> {
+    samples
+        .chunks_exact(rate_hz)
+        .map(|c| {
+            let good: Vec<_> = c
+                .iter()
+                .filter(|(g, a)| g.iter().chain(a).all(|v| v.is_finite()))
+                .collect();
+            let n = good.len().max(1) as f64;
+            let gm = [0, 1, 2].map(|k| good.iter().map(|(g, _)| g[k]).sum::<f64>() / n);
+            let am = [0, 1, 2].map(|k| good.iter().map(|(_, a)| a[k]).sum::<f64>() / n);
+            let sd = [0, 1, 2].map(|k| {
+                (good
+                    .iter()
+                    .map(|(_, a)| (a[k] - am[k]).powi(2))
+                    .sum::<f64>()
+                    / n)
+                    .sqrt()
+            });
+            (gm, am, sd)
+        })
+        .collect()
+}
+
+/// One unit through a one-gyro `OnlineNoise`; returns the pooled terms, the stationary
+/// seconds and the statuses that were not accepted.
+fn identify_real(
+    secs: &[([f64; 3], [f64; 3], [f64; 3])],
+    settings: OnlineSettings,
+) -> (Option<vgyro::online::TermEstimates>, usize, usize) {
+    let mut online = OnlineNoise::new(1, settings).unwrap();
+    let mut rejected = 0;
+    for (g, a, s) in secs {
+        let st = online
+            .push_second(&SecondInput {
+                gyro_mean: &[*g],
+                valid: &[true],
+                accel_mean: *a,
+                accel_std: *s,
+                rate_mean: *g,
+            })
+            .unwrap();
+        rejected += usize::from(!matches!(
+            st,
+            SecondStatus::Accepted | SecondStatus::Settling
+        ));
+    }
+    let est = online.estimate();
+    (
+        est.map(|e| e.gyros[0].pooled),
+        online.stationary_s(),
+        rejected,
+    )
+}
+
+fn read_xsens(path: &std::path::Path) -> Vec<([f64; 3], [f64; 3])> {
+    use std::io::Read as _;
+    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(f)
+        .read_to_string(&mut text)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    // Header, then an all-zero placeholder row; columns f_x..f_z 4..6 (m/s^2), w_x..w_z
+    // 7..9 (deg/s). A row that does not parse becomes NaN and is skipped per second.
+    text.lines()
+        .skip(2)
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.trim().parse::<f64>().unwrap_or(f64::NAN))
+                .collect();
+            let at = |k: usize| v.get(k).copied().unwrap_or(f64::NAN);
+            ([7, 8, 9].map(|k| at(k) * DEG), [4, 5, 6].map(at))
+        })
+        .collect()
+}
+
+/// MPU-6050 log: int16 counts at 100 Hz after 5 header lines; gyro calibrated with the
+/// authors' scale and bias (`params_gyro.csv`: 6 misalignments, 3 scales rad/s/LSB, 3
+/// biases LSB; the sub-percent misalignment does not change a noise figure and is not
+/// applied); the accelerometer's counts scaled so that the file's mean norm is g (its
+/// full-scale setting is not recorded; the detector needs only the norm's spread).
+fn read_mpu(path: &std::path::Path, params: &[f64]) -> Vec<([f64; 3], [f64; 3])> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let rows: Vec<[f64; 6]> = text
+        .lines()
+        .skip(5)
+        .enumerate()
+        .map(|(i, l)| {
+            let v: Vec<f64> = l.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            assert_eq!(v.len(), 6, "{} line {}: {l:?}", path.display(), i + 6);
+            [v[0], v[1], v[2], v[3], v[4], v[5]]
+        })
+        .collect();
+    let norm = rows
+        .iter()
+        .map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt())
+        .sum::<f64>()
+        / rows.len() as f64;
+    let g = 9.80665 / norm;
+    rows.iter()
+        .map(|r| {
+            (
+                [0, 1, 2].map(|k| params[6 + k] * (r[3 + k] - params[9 + k])),
+                [r[0] * g, r[1] * g, r[2] * g],
+            )
+        })
+        .collect()
+}
+
+fn fmt_term(e: &Estimate, unit: f64) -> String {
+    match *e {
+        Estimate::Estimate { value, sigma } => format!("{:.3} ± {:.3}", value / unit, sigma / unit),
+        Estimate::UpperBound(b) => format!("< {:.3}", b / unit),
+    }
+}
+
+/// What the online estimator resolves on the real static logs, printed as the table of
+/// docs/real/IDENTIFICATION.md. Headline asserted: ARW is measured on every log (Xsens DOT
+/// 0.5-1.2 x the datasheet 0.42 deg/sqrt(h); MPU-6050 within 25 % of the authors'
+/// published R), RRW is only an upper bound on every log (120 s and 100 s, 449 s are far
+/// too short for it), and on the MPU-6050 that bound is not below the published q.
+#[test]
+#[cfg_attr(debug_assertions, ignore)]
+fn real_static_logs_resolve_arw_and_only_bound_rrw() {
+    use vgyro::units::DEG_PER_H;
+    let Some(root) = gyro_data_dir() else { return };
+    // The DOT units' turn-on biases reach about 1 deg/s (x_stat_2 z: 0.96 deg/s), above
+    // the detector's default 1 deg/s, which is meant for the bias plus earth rate.
+    // Their accelerometers read |a| up to 10.17 m/s^2 at rest (x_stat_2), 0.36 above g,
+    // outside the default 0.3 norm tolerance: the logs are static by construction, so the
+    // detector gets 1 m/s^2 and 5 deg/s here (it still rejects the corrupt second). The
+    // MPU-6050's accelerometer noise alone is 0.03-0.08 m/s^2 per second at 100 Hz, above
+    // the default 0.05 m/s^2 limit on the per-second std: 0.2 here.
+    let mut settings = OnlineSettings::default();
+    settings.stationarity.rate_max_deg_s = 5.0;
+    settings.stationarity.accel_norm_tol_m_s2 = 1.0;
+    settings.stationarity.accel_std_max_m_s2 = 0.2;
+    println!("| log | s | stationary s | ARW deg/sqrt(h) | BI deg/h | RRW deg/h/sqrt(h) |");
+    println!("|---|---|---|---|---|---|");
+    let row = |name: &str, secs: usize, st: usize, t: &vgyro::online::TermEstimates| {
+        println!(
+            "| {name} | {secs} | {st} | {} | {} | {} |",
+            fmt_term(&t.arw, DEG_PER_SQRT_H),
+            fmt_term(&t.bias_instability, DEG_PER_H),
+            fmt_term(&t.rrw, DEG_PER_H_PER_SQRT_H)
+        );
+    };
+    let mut rrw_measured = 0;
+    for unit in 1..=10 {
+        let path = root.join(format!("ansfl_xsens_dot_array/x_stat_{unit}.csv.gz"));
+        let secs = seconds_of(&read_xsens(&path), 120);
+        let (est, st, rejected) = identify_real(&secs, settings);
+        let t = est
+            .unwrap_or_else(|| panic!("{}: no estimate ({rejected} s rejected)", path.display()));
+        row(&format!("Xsens DOT x_stat_{unit}"), secs.len(), st, &t);
+        let arw = match t.arw {
+            Estimate::Estimate { value, .. } => value / DEG_PER_SQRT_H,
+            Estimate::UpperBound(_) => panic!("unit {unit}: ARW not measured"),
+        };
+        assert!((0.21..=0.504).contains(&arw), "unit {unit}: ARW {arw}");
+        rrw_measured += usize::from(matches!(t.rrw, Estimate::Estimate { .. }));
+    }
+    // One unit (x_stat_6) shows a +1/2 slope from 10 s on, 631 +- 76 deg/h/sqrt(h): a
+    // drift of that unit in that log, which 120 s cannot tell from a ramp; the rest bound.
+    assert!(
+        rrw_measured <= 1,
+        "RRW measured on {rrw_measured} of 10 DOT units"
+    );
+    let dir = root.join("imucalibration_mpu6050");
+    let params: Vec<f64> = std::fs::read_to_string(dir.join("params_gyro.csv"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.join("params_gyro.csv").display()))
+        .lines()
+        .filter_map(|l| l.trim().parse().ok())
+        .collect();
+    assert_eq!(params.len(), 12, "params_gyro.csv: 12 numbers");
+    // Published R per sample (rad^2/s^2 at 100 Hz) and q (rad^2/s^3), x y z (y: no q).
+    let published_r = [2.830380e-06, 4.934009e-06, 3.320220e-06];
+    let published_q = [1.693279e-11, f64::NAN, 2.275621e-11];
+    let arw_pub = published_r.map(|r: f64| (r * 0.01).sqrt());
+    let rrw_pub = published_q.map(|q: f64| q.sqrt());
+    println!(
+        "(MPU-6050 published: ARW {:.3}/{:.3}/{:.3} deg/sqrt(h), RRW {:.1}/-/{:.1} deg/h/sqrt(h) for x/y/z)",
+        arw_pub[0] / DEG_PER_SQRT_H,
+        arw_pub[1] / DEG_PER_SQRT_H,
+        arw_pub[2] / DEG_PER_SQRT_H,
+        rrw_pub[0] / DEG_PER_H_PER_SQRT_H,
+        rrw_pub[2] / DEG_PER_H_PER_SQRT_H
+    );
+    for file in ["imu_static_test.csv", "example_data_tinit_calc.csv"] {
+        let path = dir.join(file);
+        let secs = seconds_of(&read_mpu(&path, &params), 100);
+        let mut online = OnlineNoise::new(1, settings).unwrap();
+        for (g, a, s) in &secs {
+            online
+                .push_second(&SecondInput {
+                    gyro_mean: &[*g],
+                    valid: &[true],
+                    accel_mean: *a,
+                    accel_std: *s,
+                    rate_mean: *g,
+                })
+                .unwrap();
+        }
+        let est = online
+            .estimate()
+            .unwrap_or_else(|| panic!("{}: no estimate", path.display()));
+        let st = online.stationary_s();
+        row(
+            &format!("MPU-6050 {file} (pooled)"),
+            secs.len(),
+            st,
+            &est.gyros[0].pooled,
+        );
+        for (a, t) in est.gyros[0].axes.iter().enumerate() {
+            row(
+                &format!("MPU-6050 {file} axis {}", ["x", "y", "z"][a]),
+                secs.len(),
+                st,
+                t,
+            );
+            let arw = match t.arw {
+                Estimate::Estimate { value, .. } => value,
+                Estimate::UpperBound(_) => panic!("{file} axis {a}: ARW not measured"),
+            };
+            assert!(
+                (arw / arw_pub[a] - 1.0).abs() < 0.25,
+                "{file} axis {a}: ARW {arw} vs {}",
+                arw_pub[a]
+            );
+            match t.rrw {
+                Estimate::UpperBound(b) => {
+                    assert!(
+                        !(b < rrw_pub[a]),
+                        "{file} axis {a}: RRW bound {b} below published {}",
+                        rrw_pub[a]
+                    )
+                }
+                e => panic!("{file} axis {a}: RRW {e:?} measured from {} s", secs.len()),
+            }
+        }
+    }
+}

@@ -112,7 +112,7 @@ struct Point {
     avar: f64,
     /// edf for alpha 0, -1, -2.
     edf: [f64; 3],
-    /// Non-overlapping clusters of length tau in the data, summed over runs and curves.
+    /// Non-overlapping clusters of length tau in the time span, summed over runs.
     clusters: f64,
 }
 
@@ -132,11 +132,13 @@ fn curve(accs: &[&SegmentedCovariance], idxs: &[usize], i: usize, j: usize) -> V
             let m = accs[0].cluster_sizes()[idx];
             let mut avar = 0.0;
             let mut edf = [0.0; 3];
-            let mut clusters = 0.0;
+            // Clusters of the time span (one axis: pooling the axes adds edf, not time; a
+            // real drift, e.g. thermal, is common to the axes). terms = samples - 2m + 1
+            // per run, so samples / m is about terms / m + 2 per run.
+            let a0 = accs[0];
+            let clusters = a0.terms(idx) as f64 / m as f64 + 2.0 * a0.runs().max(1) as f64;
             for a in accs {
                 avar += a.avar(idx, i, j)?;
-                // terms = samples - 2m + 1 per run: samples / m = terms / m + 2 (one run).
-                clusters += a.terms(idx) as f64 / m as f64 + 2.0 * a.runs().max(1) as f64;
                 for (e, alpha) in edf.iter_mut().zip([0, -1, -2]) {
                     *e += a.edf(idx, alpha);
                 }

@@ -340,6 +340,51 @@ impl Analysis {
     }
 }
 
+/// The error of the aligned filter designed for one noise model when the gyros follow
+/// another (e.g. the start-up model against the truth, or a retuned one).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ErrorUnderTruth {
+    /// Variance of the fused rate's response to the true white noise, (rad/s)^2:
+    /// `K_omega X K_omega'`, `X = A X A' + R_true / dt`.
+    pub white_var_rad2_per_s2: f64,
+    /// Intensity of the fused output's drift on a static truth, `T(1) Q_b,true T(1)'`,
+    /// (rad/s)^2/s.
+    pub drift_rad2_per_s3: f64,
+    /// DC gain and -3 dB bandwidth of the design (they do not depend on the truth).
+    pub dc_gain: f64,
+    pub bandwidth_hz: Option<f64>,
+}
+
+impl ErrorUnderTruth {
+    /// Error of the filter designed for `model` with `q_omega` at `dt` under `truth`
+    /// (same gyro count).
+    pub fn compute(
+        model: &ArrayNoise,
+        q_omega: f64,
+        dt: f64,
+        truth: &ArrayNoise,
+    ) -> Result<Self, FusionError> {
+        check_q_omega(q_omega)?;
+        check_dt(dt)?;
+        if truth.n() != model.n() {
+            return Err(FusionError::Length {
+                param: "truth",
+                expected: model.n(),
+                got: truth.n(),
+            });
+        }
+        let st = steady_state(model, q_omega, dt)?;
+        let (t1, dc_gain) = st.dc()?;
+        let white = st.white_variance(&truth.r().scaled(1.0 / dt))?;
+        Ok(Self {
+            white_var_rad2_per_s2: white.max(0.0),
+            drift_rad2_per_s3: quad(truth.q_b(), &t1).max(0.0),
+            dc_gain,
+            bandwidth_hz: st.bandwidth(dt, dc_gain),
+        })
+    }
+}
+
 /// Bandwidth of the fused output for a given `q_omega`, or `None` above Nyquist.
 fn bandwidth_for(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Option<f64>, FusionError> {
     let st = steady_state(noise, q_omega, dt)?;

@@ -11,7 +11,7 @@
 
 use crate::fusion::{
     Analysis, ArrayNoise, FilterInit, FixedCombination, FusedRate, FusionError, RateModel,
-    StackedFilter, VirtualGyro, Weighting,
+    StackedFilter, StackedResponse, VirtualGyro, Weighting,
 };
 use crate::mounting::{Mat3, IDENTITY};
 use crate::process::SiSample;
@@ -108,8 +108,12 @@ pub struct EstimatorBank {
     valid: [[bool; 3]; MAX_GYROS],
     /// q_omega in force, (rad/s)^2/s.
     pub q_omega: f64,
-    /// The steady-state analysis of the configured model (bandwidth, DC gain, drift).
+    /// The steady-state analysis of the configured model (bandwidth, DC gain, drift) for
+    /// the aligned filter; for the stacked one its noise figures (the attitude filter's
+    /// input), while bandwidth and DC gain are in `stacked_response`.
     pub analysis: Analysis,
+    /// The stacked filter's own per-axis bandwidth and DC gain (`None` when aligned).
+    pub stacked_response: Option<StackedResponse>,
     pub stacked: bool,
     /// Steps whose update failed (counted, the sample's estimate is NaN).
     pub step_errors: u64,
@@ -128,16 +132,31 @@ impl EstimatorBank {
         sample_period: f64,
     ) -> Result<EstimatorBank, FusionError> {
         let n = settings.noise.n();
-        let q_omega = settings
-            .rate_model
-            .resolve(&settings.noise, sample_period)?;
-        let analysis = Analysis::compute(&settings.noise, q_omega, sample_period)?;
         let all_identity = mounting.iter().all(|m| *m == IDENTITY);
         let stacked = match settings.kind {
             FilterKind::Auto => !all_identity,
             FilterKind::Aligned => false,
             FilterKind::Stacked => true,
         };
+        // The stacked filter's bandwidth is its own (general mounting changes how the
+        // gyros' noise reaches each body axis): q_omega is solved for it, not for the
+        // aligned model.
+        let (q_omega, stacked_response) = if stacked {
+            let q = match settings.rate_model {
+                RateModel::BandwidthHz(f) => {
+                    StackedResponse::solve(&settings.noise, mounting, f, sample_period)?
+                }
+                RateModel::QOmega(q) => q,
+            };
+            let r = StackedResponse::compute(&settings.noise, mounting, q, sample_period)?;
+            (q, Some(r))
+        } else {
+            let q = settings
+                .rate_model
+                .resolve(&settings.noise, sample_period)?;
+            (q, None)
+        };
+        let analysis = Analysis::compute(&settings.noise, q_omega, sample_period)?;
         let kalman = if stacked {
             Kalman::Stacked(Box::new(StackedFilter::new(
                 &settings.noise,
@@ -172,6 +191,7 @@ impl EstimatorBank {
             valid: [[false; 3]; MAX_GYROS],
             q_omega,
             analysis,
+            stacked_response,
             stacked,
             step_errors: 0,
             second_sum: [0.0; 3],
@@ -191,6 +211,23 @@ impl EstimatorBank {
         match self.settings.rate_model {
             RateModel::BandwidthHz(f) => format!("bandwidth_hz = {f} (q_omega solved for it)"),
             RateModel::QOmega(q) => format!("q_omega_rad2_per_s3 = {q:e} (bandwidth follows)"),
+        }
+    }
+
+    /// -3 dB bandwidth of the Kalman filter in force, Hz (stacked: its slowest body
+    /// axis); `None` above Nyquist.
+    pub fn bandwidth_hz(&self) -> Option<f64> {
+        match &self.stacked_response {
+            Some(r) => r.min_bandwidth_hz(),
+            None => self.analysis.bandwidth_hz,
+        }
+    }
+
+    /// DC gain of the Kalman filter in force (stacked: the axis farthest from 1).
+    pub fn dc_gain(&self) -> f64 {
+        match &self.stacked_response {
+            Some(r) => r.worst_dc_gain(),
+            None => self.analysis.dc_gain,
         }
     }
 

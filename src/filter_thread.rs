@@ -400,10 +400,7 @@ fn send_fit(
     bank: &BankState,
 ) {
     let (bandwidth_hz, dc_gain) = match bank {
-        BankState::Running(b) => (
-            b.analysis.bandwidth_hz.unwrap_or(f64::NAN),
-            b.analysis.dc_gain,
-        ),
+        BankState::Running(b) => (b.bandwidth_hz().unwrap_or(f64::NAN), b.dc_gain()),
         _ => (f64::NAN, f64::NAN),
     };
     if let Some(v) = visual {
@@ -434,8 +431,7 @@ fn publish_health(
         BankState::Running(b) => Some(b),
         _ => None,
     }) {
-        let a = &b.analysis;
-        h.set_filter_response(a.bandwidth_hz.unwrap_or(f64::NAN), a.dc_gain);
+        h.set_filter_response(b.bandwidth_hz().unwrap_or(f64::NAN), b.dc_gain());
     }
     let mut c = ProcessCounters::default();
     for p in processors {
@@ -481,8 +477,9 @@ fn apply_fit(src: usize, r: &FitResult, bank: &mut BankState, retune: bool) -> u
                 rrw_deg_per_h_per_sqrt_h = %rrw.join(","),
                 q_omega = b.q_omega,
                 rate_model = b.rate_model_label(),
-                bandwidth_hz = ?a.bandwidth_hz,
-                dc_gain = a.dc_gain,
+                filter = if b.stacked { "stacked" } else { "aligned" },
+                bandwidth_hz = ?b.bandwidth_hz(),
+                dc_gain = b.dc_gain(),
                 "estimators retuned from the online noise estimate"
             );
             if let Some(w) = &a.dc_gain_warning {
@@ -562,8 +559,10 @@ fn build_bank(
     tracing::info!(
         filter = if bank.stacked { "stacked" } else { "aligned" },
         q_omega = bank.q_omega,
-        bandwidth_hz = ?a.bandwidth_hz,
-        dc_gain = a.dc_gain,
+        bandwidth_hz = ?bank.bandwidth_hz(),
+        dc_gain = bank.dc_gain(),
+        stacked_axes_bandwidth_hz = ?bank.stacked_response.as_ref().map(|r| r.bandwidth_hz),
+        stacked_axes_dc_gain = ?bank.stacked_response.as_ref().map(|r| r.dc_gain),
         "Kalman virtual gyro"
     );
     if let Some(w) = &a.dc_gain_warning {

@@ -1191,3 +1191,67 @@ fn real_static_logs_resolve_arw_and_only_bound_rrw() {
         }
     }
 }
+
+/// Issue 18 item 1, general mounting: the stacked filter's own bandwidth solve. With
+/// every mounting the identity it is the aligned analysis; with rotated triads the bank
+/// solves q_omega so that its slowest body axis has the configured 10 Hz (the aligned
+/// model's q_omega gives it another bandwidth), and a retune keeps it.
+#[test]
+#[cfg_attr(debug_assertions, ignore)]
+fn stacked_filter_holds_the_configured_bandwidth() {
+    use vgyro::estimators::{EstimatorBank, FilterKind, FusionSettings};
+    use vgyro::fusion::{Analysis, RateModel, StackedResponse};
+    let dt = 1.0 / RATE_HZ as f64;
+    let truth = true_noise();
+    let q = RateModel::BandwidthHz(10.0).resolve(&truth, dt).unwrap();
+    let aligned = Analysis::compute(&truth, q, dt).unwrap();
+    let st = StackedResponse::compute(&truth, &[EYE; N], q, dt).unwrap();
+    for c in 0..3 {
+        let (b, a) = (st.bandwidth_hz[c].unwrap(), aligned.bandwidth_hz.unwrap());
+        assert!((b / a - 1.0).abs() < 1e-6, "axis {c}: {b} vs aligned {a}");
+        assert!((st.dc_gain[c] / aligned.dc_gain - 1.0).abs() < 1e-9);
+    }
+    // Rotated and inverted triads (unit-norm rows, M' M invertible).
+    let (c45, s45) = (
+        std::f64::consts::FRAC_1_SQRT_2,
+        std::f64::consts::FRAC_1_SQRT_2,
+    );
+    let mounting = [
+        EYE,
+        [[c45, s45, 0.0], [-s45, c45, 0.0], [0.0, 0.0, 1.0]],
+        [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+    ];
+    let with_aligned_q = StackedResponse::compute(&truth, &mounting, q, dt).unwrap();
+    println!(
+        "stacked filter at the aligned model's q_omega: {:?} Hz",
+        with_aligned_q.bandwidth_hz
+    );
+    let settings = FusionSettings {
+        noise: truth.clone(),
+        rate_model: RateModel::BandwidthHz(10.0),
+        kind: FilterKind::Auto,
+        tikhonov: 1e-6,
+        init: FilterInit::default(),
+    };
+    let mut bank = EstimatorBank::new(&settings, &mounting, dt).unwrap();
+    assert!(bank.stacked);
+    let r = bank.stacked_response.clone().unwrap();
+    println!(
+        "stacked filter solved for 10 Hz: q_omega {:e}, axes {:?} Hz, DC {:?}",
+        bank.q_omega, r.bandwidth_hz, r.dc_gain
+    );
+    assert!((bank.bandwidth_hz().unwrap() / 10.0 - 1.0).abs() < 1e-5);
+    let wider = ArrayNoise::new(
+        &truth.arw().iter().map(|v| 2.0 * v).collect::<Vec<_>>(),
+        truth.rrw(),
+        &Correlation::Uniform(RHO_N),
+        &Correlation::Uniform(RHO_B),
+    )
+    .unwrap();
+    bank.retune(&wider).unwrap();
+    assert!(
+        (bank.bandwidth_hz().unwrap() / 10.0 - 1.0).abs() < 1e-5,
+        "{:?}",
+        bank.stacked_response
+    );
+}

@@ -74,7 +74,7 @@ impl Rig {
                 source,
             }
         })?;
-        let lp1 = LowPass::new(bank.analysis.bandwidth_hz, model.dt_s);
+        let lp1 = LowPass::new(bank.bandwidth_hz(), model.dt_s);
         Ok(Rig {
             sim,
             processor,

@@ -47,7 +47,7 @@ pub use error::{FusionError, StepError};
 pub use kalman::{AlignedFilter, AxisFilter, AxisModel};
 pub use noise::{ArrayNoise, Correlation, RateModel, MAX_GYROS};
 pub use olc::{optimal_weights, FixedCombination, Weighting, DEFAULT_TIKHONOV};
-pub use riccati::{Analysis, ErrorUnderTruth, Improvement, DC_GAIN_TOLERANCE};
+pub use riccati::{Analysis, ErrorUnderTruth, Improvement, StackedResponse, DC_GAIN_TOLERANCE};
 pub use seqkf::{FilterInit, UpdateForm};
 pub use stacked::StackedFilter;
 

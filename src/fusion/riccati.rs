@@ -120,16 +120,11 @@ fn check_dt(dt: f64) -> Result<(), FusionError> {
     }
 }
 
-/// Solves the reduced DARE by doubling and derives the gains.
-fn steady_state(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Steady, FusionError> {
-    let n = noise.n();
-    let r_d = noise.r().scaled(1.0 / dt);
-    let mut q_s = noise.q_b().scaled(dt);
-    for i in 0..n {
-        for j in 0..n {
-            q_s[(i, j)] += dt * q_omega;
-        }
-    }
+/// The prior covariance `P` of the fully observed random walk `s_{k+1} = s_k + w`,
+/// `z = s + v` (`Q_s`, `R_d`): `P = P (I + R_d^-1 P)^-1 + Q_s` by structure-preserving
+/// doubling.
+fn dare(r_d: &Mat, q_s: Mat) -> Result<Mat, FusionError> {
+    let n = r_d.rows();
     let eye = Mat::identity(n);
     let mut a = eye.clone();
     let mut g = r_d.inverse().ok_or(riccati_err("R_d singular"))?;
@@ -159,7 +154,20 @@ fn steady_state(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Steady, Fus
     if !converged {
         return Err(riccati_err("doubling did not converge"));
     }
-    let p = h;
+    Ok(h)
+}
+
+/// Solves the reduced DARE by doubling and derives the gains.
+fn steady_state(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Steady, FusionError> {
+    let n = noise.n();
+    let r_d = noise.r().scaled(1.0 / dt);
+    let mut q_s = noise.q_b().scaled(dt);
+    for i in 0..n {
+        for j in 0..n {
+            q_s[(i, j)] += dt * q_omega;
+        }
+    }
+    let p = dare(&r_d, q_s)?;
     let s = p.add_scaled(1.0, &r_d);
     let sinv = s
         .inverse()
@@ -212,30 +220,7 @@ impl Steady {
     /// Lowest frequency (Hz) where |H| falls to |H(1)|/sqrt(2); `None` below Nyquist.
     fn bandwidth(&self, dt: f64, dc: f64) -> Option<f64> {
         let target = dc.abs() / std::f64::consts::SQRT_2;
-        let below = |th: f64| self.response(th).map(|h| h.abs() < target);
-        let steps = 200;
-        let (lo_exp, hi_exp) = (-9.0f64, std::f64::consts::PI.log10());
-        let mut prev = 10f64.powf(lo_exp);
-        if below(prev)? {
-            return Some(prev / (2.0 * std::f64::consts::PI * dt));
-        }
-        for k in 1..=steps {
-            let th = 10f64.powf(lo_exp + (hi_exp - lo_exp) * k as f64 / steps as f64);
-            if below(th)? {
-                let (mut lo, mut hi) = (prev, th);
-                for _ in 0..80 {
-                    let mid = 0.5 * (lo + hi);
-                    if below(mid)? {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                return Some(0.5 * (lo + hi) / (2.0 * std::f64::consts::PI * dt));
-            }
-            prev = th;
-        }
-        None
+        first_below(dt, |th| self.response(th).map(|h| h.abs() < target))
     }
 
     /// `K_omega X K_omega'`, `X = A X A' + R_d` (Smith doubling).
@@ -467,5 +452,241 @@ impl RateModel {
                 }
             }
         }
+    }
+}
+
+/// Steady state of the stacked filter (general mounting, `stacked.rs`), reduced as the
+/// aligned one: with the 3N apparent biases `s = b + M omega` (`M`: 3N x 3, rows = each
+/// gyro's sensing axes in the body frame), `Q_s = dt (Q_b (x) I_3 + q_omega M M')`,
+/// `R_d = R (x) I_3 / dt` (channel `3 i + a`), `P` from the same DARE, `K_s = P S^-1` and
+/// `K_omega = dt q_omega M' P^-1` (3 x 3N). The fused rate's response to a true body rate
+/// is the 3 x 3 `H(zeta) = K_omega (I - A zeta^-1)^-1 M`, `A = I - K_s`; per body axis c the
+/// DC gain is `H_cc(1)` and the -3 dB bandwidth the lowest frequency where `|H_cc| =
+/// |H_cc(1)| / sqrt(2)`. With every `M_i = I` this is the aligned analysis on each axis
+/// (tested).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StackedResponse {
+    pub q_omega_rad2_per_s3: f64,
+    /// Per body axis x, y, z: DC gain and -3 dB bandwidth (`None` above Nyquist).
+    pub dc_gain: [f64; 3],
+    pub bandwidth_hz: [Option<f64>; 3],
+}
+
+struct StackedSteady {
+    n: usize,
+    k_s: Mat,
+    /// 3 x 3N.
+    k_om: Mat,
+    m: Mat,
+}
+
+fn stacked_steady(
+    noise: &ArrayNoise,
+    mounting: &[[[f64; 3]; 3]],
+    q_omega: f64,
+    dt: f64,
+) -> Result<StackedSteady, FusionError> {
+    let g = noise.n();
+    if mounting.len() != g {
+        return Err(FusionError::Length {
+            param: "mounting",
+            expected: g,
+            got: mounting.len(),
+        });
+    }
+    let n = 3 * g;
+    let mut m = Mat::zeros(n, 3);
+    for (i, mi) in mounting.iter().enumerate() {
+        for a in 0..3 {
+            for c in 0..3 {
+                m[(3 * i + a, c)] = mi[a][c];
+            }
+        }
+    }
+    let (r, qb) = (noise.r(), noise.q_b());
+    let mut r_d = Mat::zeros(n, n);
+    let mut q_s = m.mul(&m.transpose()).scaled(dt * q_omega);
+    for i in 0..g {
+        for j in 0..g {
+            for a in 0..3 {
+                r_d[(3 * i + a, 3 * j + a)] = r[(i, j)] / dt;
+                q_s[(3 * i + a, 3 * j + a)] += dt * qb[(i, j)];
+            }
+        }
+    }
+    let p = dare(&r_d, q_s)?;
+    let sinv = p
+        .add_scaled(1.0, &r_d)
+        .inverse()
+        .ok_or(riccati_err("innovation covariance singular"))?;
+    let k_s = p.mul(&sinv);
+    let pinv = p
+        .cholesky()
+        .and_then(|_| p.inverse())
+        .ok_or(riccati_err("prior covariance not positive definite"))?;
+    let k_om = m.transpose().mul(&pinv).scaled(dt * q_omega);
+    Ok(StackedSteady { n, k_s, k_om, m })
+}
+
+impl StackedSteady {
+    /// `H_cc(e^{j theta})`.
+    fn response(&self, theta: f64, c: usize) -> Option<Cx> {
+        let n = self.n;
+        let (co, si) = (theta.cos(), -theta.sin());
+        let mut x = vec![Cx::default(); n * n];
+        for i in 0..n {
+            for j in 0..n {
+                let d = if i == j { 1.0 } else { 0.0 };
+                let aij = d - self.k_s[(i, j)];
+                x[i * n + j] = Cx::new(d - aij * co, -aij * si);
+            }
+        }
+        let b = (0..n).map(|i| Cx::new(self.m[(i, c)], 0.0)).collect();
+        let v = complex_solve(x, b, n)?;
+        let (mut re, mut im) = (0.0, 0.0);
+        for (k, vi) in v.iter().enumerate() {
+            re += self.k_om[(c, k)] * vi.re;
+            im += self.k_om[(c, k)] * vi.im;
+        }
+        Some(Cx::new(re, im))
+    }
+
+    /// Per axis: DC gain `K_omega K_s^-1 M` (diagonal) and the -3 dB bandwidth.
+    fn axes(&self, dt: f64) -> Result<([f64; 3], [Option<f64>; 3]), FusionError> {
+        let ksinv = self.k_s.inverse().ok_or(riccati_err("K_s singular"))?;
+        let h1 = self.k_om.mul(&ksinv).mul(&self.m);
+        let dc = [0, 1, 2].map(|c| h1[(c, c)]);
+        let mut bw = [None; 3];
+        for c in 0..3 {
+            let target = dc[c].abs() / std::f64::consts::SQRT_2;
+            bw[c] = first_below(dt, |th| self.response(th, c).map(|h| h.abs() < target));
+        }
+        Ok((dc, bw))
+    }
+}
+
+/// Lowest frequency, Hz, where `below(theta)` turns true (log scan from 1e-9 rad/sample
+/// to pi, then bisection); `None` if it never does below Nyquist or a solve fails.
+fn first_below(dt: f64, below: impl Fn(f64) -> Option<bool>) -> Option<f64> {
+    let steps = 200;
+    let (lo_exp, hi_exp) = (-9.0f64, std::f64::consts::PI.log10());
+    let mut prev = 10f64.powf(lo_exp);
+    if below(prev)? {
+        return Some(prev / (2.0 * std::f64::consts::PI * dt));
+    }
+    for k in 1..=steps {
+        let th = 10f64.powf(lo_exp + (hi_exp - lo_exp) * k as f64 / steps as f64);
+        if below(th)? {
+            let (mut lo, mut hi) = (prev, th);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if below(mid)? {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            return Some(0.5 * (lo + hi) / (2.0 * std::f64::consts::PI * dt));
+        }
+        prev = th;
+    }
+    None
+}
+
+impl StackedResponse {
+    /// The stacked filter's response for `noise`, `mounting`, `q_omega` at `dt`.
+    pub fn compute(
+        noise: &ArrayNoise,
+        mounting: &[[[f64; 3]; 3]],
+        q_omega: f64,
+        dt: f64,
+    ) -> Result<Self, FusionError> {
+        check_q_omega(q_omega)?;
+        check_dt(dt)?;
+        let st = stacked_steady(noise, mounting, q_omega, dt)?;
+        let (dc_gain, bandwidth_hz) = st.axes(dt)?;
+        Ok(Self {
+            q_omega_rad2_per_s3: q_omega,
+            dc_gain,
+            bandwidth_hz,
+        })
+    }
+
+    /// The slowest axis's bandwidth (`None` if every axis is above Nyquist).
+    pub fn min_bandwidth_hz(&self) -> Option<f64> {
+        self.bandwidth_hz.iter().flatten().copied().reduce(f64::min)
+    }
+
+    /// The DC gain farthest from 1.
+    pub fn worst_dc_gain(&self) -> f64 {
+        self.dc_gain
+            .into_iter()
+            .max_by(|a, b| (a - 1.0).abs().total_cmp(&(b - 1.0).abs()))
+            .unwrap_or(f64::NAN)
+    }
+
+    /// `q_omega` for which the slowest body axis of the stacked filter has the -3 dB
+    /// bandwidth `f_c` (to 1e-6 relative): bisection in log q from the aligned solution.
+    pub fn solve(
+        noise: &ArrayNoise,
+        mounting: &[[[f64; 3]; 3]],
+        f_c: f64,
+        dt: f64,
+    ) -> Result<f64, FusionError> {
+        check_dt(dt)?;
+        let guess = RateModel::BandwidthHz(f_c).resolve(noise, dt)?;
+        let bw = |q: f64| -> Result<Option<f64>, FusionError> {
+            Ok(Self::compute(noise, mounting, q, dt)?.min_bandwidth_hz())
+        };
+        // Below f_c <=> some axis is already under -3 dB at f_c (the response falls
+        // monotonically through its -3 dB point): one DARE and three solves per step.
+        let theta = 2.0 * std::f64::consts::PI * f_c * dt;
+        let below = |q: f64| -> Result<bool, FusionError> {
+            check_q_omega(q)?;
+            let st = stacked_steady(noise, mounting, q, dt)?;
+            let ksinv = st.k_s.inverse().ok_or(riccati_err("K_s singular"))?;
+            let h1 = st.k_om.mul(&ksinv).mul(&st.m);
+            for c in 0..3 {
+                let h = st
+                    .response(theta, c)
+                    .ok_or(riccati_err("frequency response singular"))?;
+                if h.abs() < h1[(c, c)].abs() / std::f64::consts::SQRT_2 {
+                    return Ok(true);
+                }
+            }
+            Ok(false)
+        };
+        let (mut lo, mut hi) = (guess, guess);
+        for _ in 0..40 {
+            if below(lo)? {
+                break;
+            }
+            lo /= 4.0;
+        }
+        for _ in 0..40 {
+            if !below(hi)? {
+                break;
+            }
+            hi *= 4.0;
+        }
+        if !below(lo)? || below(hi)? {
+            return Err(FusionError::BandwidthTooHigh {
+                requested_hz: f_c,
+                max_hz: bw(hi)?.unwrap_or(0.0),
+                dt,
+            });
+        }
+        for _ in 0..100 {
+            let mid = (lo * hi).sqrt();
+            if below(mid)? {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+            if hi / lo - 1.0 < 1e-6 {
+                break;
+            }
+        }
+        Ok((lo * hi).sqrt())
     }
 }

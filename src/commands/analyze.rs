@@ -85,19 +85,58 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .or(cfg.board.fallback_scale.map(|f| f.sample_rate_hz))
         .unwrap_or(cfg.board.nominal_rate_hz);
     let dt = 1.0 / rate_hz;
-    let q = settings
-        .rate_model
-        .resolve(&settings.noise, dt)
-        .with_context(|| format!("{}: [fusion] rate model", args.config.display()))?;
+    // General mounting: the stacked filter, with its own bandwidth solve (as the daemon).
+    let n = settings.noise.n();
+    let mounting: Vec<_> = (0..n).map(|i| cfg.board.mounting_of(i)).collect();
+    let stacked = match settings.kind {
+        vgyro::estimators::FilterKind::Auto => {
+            mounting.iter().any(|m| *m != vgyro::mounting::IDENTITY)
+        }
+        vgyro::estimators::FilterKind::Aligned => false,
+        vgyro::estimators::FilterKind::Stacked => true,
+    };
+    let q = match (stacked, settings.rate_model) {
+        (true, vgyro::fusion::RateModel::BandwidthHz(f)) => {
+            vgyro::fusion::StackedResponse::solve(&settings.noise, &mounting, f, dt)
+        }
+        _ => settings.rate_model.resolve(&settings.noise, dt),
+    }
+    .with_context(|| format!("{}: [fusion] rate model", args.config.display()))?;
+    let stacked_response = stacked
+        .then(|| vgyro::fusion::StackedResponse::compute(&settings.noise, &mounting, q, dt))
+        .transpose()
+        .with_context(|| format!("{}: stacked-filter analysis", args.config.display()))?;
     let a = Analysis::compute(&settings.noise, q, dt)
         .with_context(|| format!("{}: Riccati analysis", args.config.display()))?;
     if let Some(w) = &a.dc_gain_warning {
         tracing::warn!("{w}");
     }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&a)?);
-    } else {
-        print!("{}", text(&a));
+    match (&stacked_response, args.json) {
+        (None, true) => println!("{}", serde_json::to_string_pretty(&a)?),
+        (None, false) => print!("{}", text(&a)),
+        (Some(r), true) => println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "stacked": r, "aligned_model": a }))?
+        ),
+        (Some(r), false) => {
+            let bw =
+                |b: &Option<f64>| b.map_or("above Nyquist".into(), |b| format!("{} Hz", g3(b)));
+            println!(
+                "Stacked filter (general mounting), the one that runs: q_omega = {:.4e} \
+                 (rad/s)^2/s, -3 dB bandwidth x {} / y {} / z {}, DC gain {:.6} / {:.6} / {:.6} \
+                 (the bandwidth solve holds the slowest axis).\n\
+                 The aligned model at that q_omega (noise figures; its bandwidth is not the \
+                 stacked filter's):",
+                r.q_omega_rad2_per_s3,
+                bw(&r.bandwidth_hz[0]),
+                bw(&r.bandwidth_hz[1]),
+                bw(&r.bandwidth_hz[2]),
+                r.dc_gain[0],
+                r.dc_gain[1],
+                r.dc_gain[2]
+            );
+            print!("{}", text(&a));
+        }
     }
     Ok(())
 }

@@ -972,12 +972,12 @@ fn seconds_of(
         .collect()
 }
 
-/// One unit through a one-gyro `OnlineNoise`; returns the pooled terms, the stationary
-/// seconds and the statuses that were not accepted.
+/// One unit through a one-gyro `OnlineNoise`; returns it and the seconds the detector
+/// did not accept.
 fn identify_real(
     secs: &[([f64; 3], [f64; 3], [f64; 3])],
     settings: OnlineSettings,
-) -> (Option<vgyro::online::TermEstimates>, usize, usize) {
+) -> (OnlineNoise, usize) {
     let mut online = OnlineNoise::new(1, settings).unwrap();
     let mut rejected = 0;
     for (g, a, s) in secs {
@@ -995,12 +995,7 @@ fn identify_real(
             SecondStatus::Accepted | SecondStatus::Settling
         ));
     }
-    let est = online.estimate();
-    (
-        est.map(|e| e.gyros[0].pooled),
-        online.stationary_s(),
-        rejected,
-    )
+    (online, rejected)
 }
 
 fn read_xsens(path: &std::path::Path) -> Vec<([f64; 3], [f64; 3])> {
@@ -1100,8 +1095,11 @@ fn real_static_logs_resolve_arw_and_only_bound_rrw() {
     for unit in 1..=10 {
         let path = root.join(format!("ansfl_xsens_dot_array/x_stat_{unit}.csv.gz"));
         let secs = seconds_of(&read_xsens(&path), 120);
-        let (est, st, rejected) = identify_real(&secs, settings);
-        let t = est
+        let (online, rejected) = identify_real(&secs, settings);
+        let st = online.stationary_s();
+        let t = online
+            .estimate()
+            .map(|e| e.gyros[0].pooled)
             .unwrap_or_else(|| panic!("{}: no estimate ({rejected} s rejected)", path.display()));
         row(&format!("Xsens DOT x_stat_{unit}"), secs.len(), st, &t);
         let arw = match t.arw {
@@ -1140,18 +1138,7 @@ fn real_static_logs_resolve_arw_and_only_bound_rrw() {
     for file in ["imu_static_test.csv", "example_data_tinit_calc.csv"] {
         let path = dir.join(file);
         let secs = seconds_of(&read_mpu(&path, &params), 100);
-        let mut online = OnlineNoise::new(1, settings).unwrap();
-        for (g, a, s) in &secs {
-            online
-                .push_second(&SecondInput {
-                    gyro_mean: &[*g],
-                    valid: &[true],
-                    accel_mean: *a,
-                    accel_std: *s,
-                    rate_mean: *g,
-                })
-                .unwrap();
-        }
+        let (online, _) = identify_real(&secs, settings);
         let est = online
             .estimate()
             .unwrap_or_else(|| panic!("{}: no estimate", path.display()));

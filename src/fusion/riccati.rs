@@ -157,6 +157,20 @@ fn dare(r_d: &Mat, q_s: Mat) -> Result<Mat, FusionError> {
     Ok(h)
 }
 
+/// The reduced DARE's `K_s = P (P + R_d)^-1` and `P^-1` (P checked positive definite).
+fn gains(r_d: &Mat, q_s: Mat) -> Result<(Mat, Mat), FusionError> {
+    let p = dare(r_d, q_s)?;
+    let sinv = p
+        .add_scaled(1.0, r_d)
+        .inverse()
+        .ok_or(riccati_err("innovation covariance singular"))?;
+    let pinv = p
+        .cholesky()
+        .and_then(|_| p.inverse())
+        .ok_or(riccati_err("prior covariance not positive definite"))?;
+    Ok((p.mul(&sinv), pinv))
+}
+
 /// Solves the reduced DARE by doubling and derives the gains.
 fn steady_state(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Steady, FusionError> {
     let n = noise.n();
@@ -167,16 +181,7 @@ fn steady_state(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Steady, Fus
             q_s[(i, j)] += dt * q_omega;
         }
     }
-    let p = dare(&r_d, q_s)?;
-    let s = p.add_scaled(1.0, &r_d);
-    let sinv = s
-        .inverse()
-        .ok_or(riccati_err("innovation covariance singular"))?;
-    let k_s = p.mul(&sinv);
-    let pinv = p
-        .cholesky()
-        .and_then(|_| p.inverse())
-        .ok_or(riccati_err("prior covariance not positive definite"))?;
+    let (k_s, pinv) = gains(&r_d, q_s)?;
     let k_om: Vec<f64> = (0..n)
         .map(|j| dt * q_omega * (0..n).map(|i| pinv[(i, j)]).sum::<f64>())
         .collect();
@@ -430,18 +435,7 @@ impl RateModel {
                     }
                     lo = (lo / 4.0).max(q_floor);
                 }
-                for _ in 0..200 {
-                    let mid = (lo * hi).sqrt();
-                    if below(mid)? {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                    if hi / lo - 1.0 < 1e-12 {
-                        break;
-                    }
-                }
-                let q = (lo * hi).sqrt();
+                let q = bisect_log(lo, hi, 1e-12, 200, below)?;
                 match bw(q)? {
                     Some(b) if (b / f_c - 1.0).abs() < 1e-6 => Ok(q),
                     _ => Err(FusionError::BandwidthTooHigh {
@@ -514,16 +508,7 @@ fn stacked_steady(
             }
         }
     }
-    let p = dare(&r_d, q_s)?;
-    let sinv = p
-        .add_scaled(1.0, &r_d)
-        .inverse()
-        .ok_or(riccati_err("innovation covariance singular"))?;
-    let k_s = p.mul(&sinv);
-    let pinv = p
-        .cholesky()
-        .and_then(|_| p.inverse())
-        .ok_or(riccati_err("prior covariance not positive definite"))?;
+    let (k_s, pinv) = gains(&r_d, q_s)?;
     let k_om = m.transpose().mul(&pinv).scaled(dt * q_omega);
     Ok(StackedSteady { n, k_s, k_om, m })
 }
@@ -676,17 +661,29 @@ impl StackedResponse {
                 dt,
             });
         }
-        for _ in 0..100 {
-            let mid = (lo * hi).sqrt();
-            if below(mid)? {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-            if hi / lo - 1.0 < 1e-6 {
-                break;
-            }
-        }
-        Ok((lo * hi).sqrt())
+        bisect_log(lo, hi, 1e-6, 100, below)
     }
+}
+
+/// Geometric bisection of `[lo, hi]` (`below(lo)` true, `below(hi)` false) until
+/// `hi / lo - 1 < rel` or `max_iter` steps: the crossing point.
+fn bisect_log(
+    mut lo: f64,
+    mut hi: f64,
+    rel: f64,
+    max_iter: usize,
+    below: impl Fn(f64) -> Result<bool, FusionError>,
+) -> Result<f64, FusionError> {
+    for _ in 0..max_iter {
+        let mid = (lo * hi).sqrt();
+        if below(mid)? {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi / lo - 1.0 < rel {
+            break;
+        }
+    }
+    Ok((lo * hi).sqrt())
 }

@@ -205,11 +205,11 @@ fn run(
                             let n =
                                 apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
                             retunes += n;
-                            send_fit(visual, src, &r, last_time[src], n > 0);
+                            send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
                         }
                     }
                     if let Some(h) = &settings.health {
-                        publish_health(h, &processors, &window_hist, output_drops, retunes);
+                        publish_health(h, &processors, &window_hist, output_drops, retunes, &banks);
                         window_hist = StepHistogram::default();
                     }
                 }
@@ -282,7 +282,7 @@ fn run(
             if let Some(r) = id.as_mut().and_then(Identifier::poll) {
                 let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
                 retunes += n;
-                send_fit(visual, src, &r, last_time[src], n > 0);
+                send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
             }
         }
         if let Some(u) = udp.as_mut() {
@@ -309,11 +309,11 @@ fn run(
         if let Some(r) = id.as_mut().and_then(Identifier::finish) {
             let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
             retunes += n;
-            send_fit(visual, src, &r, last_time[src], n > 0);
+            send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
         }
     }
     if let Some(h) = &settings.health {
-        publish_health(h, &processors, &window_hist, output_drops, retunes);
+        publish_health(h, &processors, &window_hist, output_drops, retunes, &banks);
     }
     for (src, p) in processors.iter_mut().enumerate() {
         if let Some(stats) = p.finish() {
@@ -399,7 +399,12 @@ fn send_fit(
     r: &FitResult,
     (t_s, host_ns): (f64, u64),
     retuned: bool,
+    bank: &BankState,
 ) {
+    let (bandwidth_hz, dc_gain) = match bank {
+        BankState::Running(b) => (b.bandwidth_hz().unwrap_or(f64::NAN), b.dc_gain()),
+        _ => (f64::NAN, f64::NAN),
+    };
     if let Some(v) = visual {
         v.push(VisualMsg::Fit(Box::new(FitTelemetry {
             source: src as u8,
@@ -408,6 +413,8 @@ fn send_fit(
             estimate: r.estimate.clone(),
             curves: r.curves.clone(),
             retuned,
+            bandwidth_hz,
+            dc_gain,
         })));
     }
 }
@@ -419,7 +426,15 @@ fn publish_health(
     window: &StepHistogram,
     output_drops: u64,
     retunes: u64,
+    banks: &[BankState],
 ) {
+    // The first running bank's bandwidth and DC gain (after its last retune).
+    if let Some(b) = banks.iter().find_map(|b| match b {
+        BankState::Running(b) => Some(b),
+        _ => None,
+    }) {
+        h.set_filter_response(b.bandwidth_hz().unwrap_or(f64::NAN), b.dc_gain());
+    }
     let mut c = ProcessCounters::default();
     for p in processors {
         let pc = p.counters();
@@ -457,12 +472,21 @@ fn apply_fit(src: usize, r: &FitResult, bank: &mut BankState, retune: bool) -> u
                 .iter()
                 .map(|v| format!("{:.3}", v / crate::estimation::units::DEG_PER_H_PER_SQRT_H))
                 .collect();
+            let a = &b.analysis;
             tracing::info!(
                 source = src,
                 arw_deg_per_sqrt_h = %arw.join(","),
                 rrw_deg_per_h_per_sqrt_h = %rrw.join(","),
+                q_omega = b.q_omega,
+                rate_model = b.rate_model_label(),
+                filter = if b.stacked { "stacked" } else { "aligned" },
+                bandwidth_hz = ?b.bandwidth_hz(),
+                dc_gain = b.dc_gain(),
                 "estimators retuned from the online noise estimate"
             );
+            if let Some(w) = &a.dc_gain_warning {
+                tracing::warn!(source = src, "{w}");
+            }
             1
         }
         Err(e) => {
@@ -537,8 +561,10 @@ fn build_bank(
     tracing::info!(
         filter = if bank.stacked { "stacked" } else { "aligned" },
         q_omega = bank.q_omega,
-        bandwidth_hz = ?a.bandwidth_hz,
-        dc_gain = a.dc_gain,
+        bandwidth_hz = ?bank.bandwidth_hz(),
+        dc_gain = bank.dc_gain(),
+        stacked_axes_bandwidth_hz = ?bank.stacked_response.as_ref().map(|r| r.bandwidth_hz),
+        stacked_axes_dc_gain = ?bank.stacked_response.as_ref().map(|r| r.dc_gain),
         "Kalman virtual gyro"
     );
     if let Some(w) = &a.dc_gain_warning {

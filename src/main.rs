@@ -70,6 +70,11 @@ enum Cmd {
         /// viewer. Beside any `[rerun]` sinks.
         #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
         viewer: Option<String>,
+        /// Serve the live view as a web page on this HTTP port (default 9090), for a
+        /// browser; with `[rerun] serve_port`'s gRPC server (9877 when not set), on
+        /// `serve_bind` (127.0.0.1 by default). Needs a build with `--features web-viewer`.
+        #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "9090")]
+        web_viewer: Option<u16>,
     },
     /// Generate a simulated board's byte stream (and its ground truth).
     Simulate {
@@ -152,6 +157,11 @@ enum Cmd {
         /// viewer. Beside any `[rerun]` sinks.
         #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
         viewer: Option<String>,
+        /// Serve the live view as a web page on this HTTP port (default 9090), for a
+        /// browser; with `[rerun] serve_port`'s gRPC server (9877 when not set), on
+        /// `serve_bind` (127.0.0.1 by default). Needs a build with `--features web-viewer`.
+        #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "9090")]
+        web_viewer: Option<u16>,
     },
     /// Allan deviation analysis of a dump or a column file, with a noise-model fit.
     Allan(commands::allan::Args),
@@ -325,6 +335,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             rrd,
             mcap,
             viewer,
+            web_viewer,
         } => {
             let cfg = Config::load(&config)?;
             cfg.check_runnable()?;
@@ -336,6 +347,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                     udp: udp.config()?,
                     rrd,
                     viewer: viewer_arg(viewer.as_deref())?,
+                    web_viewer,
                     mcap,
                 },
                 capture,
@@ -490,6 +502,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
             rrd,
             mcap,
             viewer,
+            web_viewer,
         } => {
             let cfg = Config::load(&config)?;
             let chunking = parse_chunk(&chunk)?;
@@ -505,6 +518,7 @@ fn real_main(cli: Cli) -> anyhow::Result<()> {
                     udp: udp.config()?,
                     rrd,
                     viewer: viewer_arg(viewer.as_deref())?,
+                    web_viewer,
                     mcap,
                 },
             )?;

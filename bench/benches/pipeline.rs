@@ -379,6 +379,7 @@ fn bench_replay() {
                 udp: None,
                 rrd: None,
                 viewer: None,
+                web_viewer: None,
                 mcap: None,
             };
             let mut t = Vec::new();

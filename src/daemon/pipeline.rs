@@ -55,6 +55,9 @@ pub struct OutputOptions {
     pub rrd: Option<PathBuf>,
     /// `--viewer`: a live view beside the config's sinks.
     pub viewer: Option<Viewer>,
+    /// `--web-viewer PORT`: serve the web viewer on this HTTP port (and the gRPC server
+    /// it shows, when the config has none).
+    pub web_viewer: Option<u16>,
     /// `--mcap`: record to this MCAP file (overrides `[mcap] path`).
     pub mcap: Option<PathBuf>,
 }
@@ -105,6 +108,10 @@ fn start_threads(
         }
         Some(Viewer::Connect(url)) => rr.connect = Some(url.clone()),
         _ => {}
+    }
+    if let Some(port) = outputs.web_viewer {
+        rr.add_web_viewer(port)
+            .map_err(|e| PipelineError::Setup(format!("--web-viewer {port}: {e}")))?;
     }
     // A replay is bounded: its .rrd gets the footer. The daemon runs for months: Rerun
     // would hold the footer's chunk manifest in memory the whole time, so it writes none

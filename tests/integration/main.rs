@@ -41,3 +41,5 @@ mod rerun_rrd;
 mod sim_model;
 mod stable32;
 mod udp_output;
+#[cfg(feature = "web-viewer")]
+mod web_viewer;

@@ -39,6 +39,7 @@ fn replay_csv(cfg: &Config, dump: &Path, chunking: Chunking, out: &Path) -> Stri
             udp: None,
             rrd: None,
             viewer: None,
+            web_viewer: None,
             mcap: None,
         },
     )
@@ -280,6 +281,7 @@ fn corrupted_dumps_replay_and_lose_only_corrupted_frames() {
                     udp: None,
                     rrd: None,
                     viewer: None,
+                    web_viewer: None,
                     mcap: None,
                 },
             )

@@ -39,6 +39,7 @@ fn replay_to_rrd(
             udp: None,
             rrd: Some(rrd.clone()),
             viewer: None,
+            web_viewer: None,
             mcap: None,
         },
     )

@@ -20,6 +20,9 @@ pub struct RerunConfigRaw {
     /// Serve gRPC on this port for viewers that connect later (`rerun --connect`).
     pub serve_port: Option<u16>,
     pub serve_bind: Option<String>,
+    /// Serve Rerun's web viewer on this HTTP port, pointed at the serve sink (implies
+    /// it: port [`IMPLIED_SERVE_PORT`] when `serve_port` is absent).
+    pub web_viewer_port: Option<u16>,
     /// History the serve sink keeps for late viewers, MiB (oldest dropped first).
     pub serve_memory_limit_mib: Option<f64>,
     /// Write the recording to this `.rrd` file (relative to the working directory).
@@ -38,6 +41,16 @@ pub struct RerunConfigRaw {
 /// sink, so this sets most of the Rerun side's CPU (bench/soak.py).
 pub const FLUSH_PERIOD_MS_DEFAULT: u64 = 500;
 
+/// gRPC port of the serve sink that `web_viewer_port` (or `--web-viewer`) starts when
+/// `serve_port` is not set: Rerun's 9876 is the spawned viewer's.
+pub const IMPLIED_SERVE_PORT: u16 = 9877;
+
+/// HTTP port of `--web-viewer` without a value (Rerun's own default).
+pub const WEB_VIEWER_PORT_DEFAULT: u16 = 9090;
+
+/// The binary serves the web viewer (`--features web-viewer`).
+pub const WEB_VIEWER_BUILT: bool = cfg!(feature = "web-viewer");
+
 /// The spawn sink: a viewer started by the daemon.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpawnSettings {
@@ -52,6 +65,8 @@ pub struct ServeSettings {
     pub bind: String,
     pub port: u16,
     pub memory_limit_bytes: u64,
+    /// HTTP port of the web viewer pointed at this server, when served.
+    pub web_viewer_port: Option<u16>,
 }
 
 /// Validated `[rerun]` (plus `--rrd` from the command line).
@@ -150,12 +165,18 @@ impl RerunConfigRaw {
                 ));
             }
         }
-        let serve = match self.serve_port {
+        let serve_port = match (self.serve_port, self.web_viewer_port) {
+            (Some(p), _) => Some(p),
+            (None, Some(_)) => Some(IMPLIED_SERVE_PORT),
+            (None, None) => None,
+        };
+        let serve = match serve_port {
             None => {
                 if self.serve_bind.is_some() || self.serve_memory_limit_mib.is_some() {
                     return Err(err(
                         "serve_port",
-                        "serve_bind and serve_memory_limit_mib need serve_port".into(),
+                        "serve_bind and serve_memory_limit_mib need serve_port (or web_viewer_port)"
+                            .into(),
                     ));
                 }
                 None
@@ -173,11 +194,18 @@ impl RerunConfigRaw {
                     &key("serve_memory_limit_mib"),
                     self.serve_memory_limit_mib.unwrap_or(16.0),
                 )?;
-                Some(ServeSettings {
+                let mut serve = ServeSettings {
                     bind,
                     port,
                     memory_limit_bytes,
-                })
+                    web_viewer_port: None,
+                };
+                if let Some(w) = self.web_viewer_port {
+                    serve
+                        .add_web_viewer(w)
+                        .map_err(|m| err("web_viewer_port", m))?;
+                }
+                Some(serve)
             }
         };
         let spawn = match (self.spawn, self.spawn_port) {
@@ -212,7 +240,67 @@ impl RerunConfigRaw {
     }
 }
 
+impl ServeSettings {
+    /// Serves the web viewer on HTTP port `port`, beside this gRPC server (same address).
+    pub fn add_web_viewer(&mut self, port: u16) -> Result<(), String> {
+        if !WEB_VIEWER_BUILT {
+            return Err(
+                "this vgyro was built without the web viewer (cargo build --release --features web-viewer)"
+                    .into(),
+            );
+        }
+        if port == 0 {
+            return Err("must be 1..=65535".into());
+        }
+        if port == self.port {
+            return Err(format!("{port} is also the gRPC port (serve_port)"));
+        }
+        self.web_viewer_port = Some(port);
+        Ok(())
+    }
+
+    /// The address a browser elsewhere reaches this machine by: the bind address, or the
+    /// host name when bound to all interfaces.
+    fn public_host(&self) -> String {
+        match self.bind.parse::<std::net::IpAddr>() {
+            Ok(ip) if ip.is_unspecified() => host_name().unwrap_or_else(|| "127.0.0.1".into()),
+            Ok(std::net::IpAddr::V6(ip)) => format!("[{ip}]"),
+            _ => self.bind.clone(),
+        }
+    }
+
+    /// What a person opens: the web viewer with this server's address in its `url`
+    /// parameter (the page itself connects to the gRPC server).
+    pub fn web_viewer_url(&self) -> Option<String> {
+        let w = self.web_viewer_port?;
+        let host = self.public_host();
+        Some(format!(
+            "http://{host}:{w}/?url=rerun%2Bhttp://{host}:{}/proxy",
+            self.port
+        ))
+    }
+}
+
+/// This machine's name (Linux: the kernel's), for a URL another machine can open.
+fn host_name() -> Option<String> {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname").ok()?;
+    let name = name.trim();
+    (!name.is_empty()).then(|| name.to_string())
+}
+
 impl RerunSettings {
+    /// `--web-viewer PORT`: the web viewer, and the serve sink it needs (on
+    /// [`IMPLIED_SERVE_PORT`], 127.0.0.1, when the config has none).
+    pub fn add_web_viewer(&mut self, port: u16) -> Result<(), String> {
+        let serve = self.serve.get_or_insert_with(|| ServeSettings {
+            bind: "127.0.0.1".into(),
+            port: IMPLIED_SERVE_PORT,
+            memory_limit_bytes: 16 << 20,
+            web_viewer_port: None,
+        });
+        serve.add_web_viewer(port)
+    }
+
     /// Some sink is configured.
     pub fn any_sink(&self) -> bool {
         self.spawn.is_some()
@@ -244,6 +332,63 @@ mod tests {
             (serve.bind.as_str(), serve.port, serve.memory_limit_bytes),
             ("127.0.0.1", 9877, 16 << 20)
         );
+        assert_eq!(serve.web_viewer_port, None);
+        assert_eq!(serve.web_viewer_url(), None);
+    }
+
+    #[cfg(feature = "web-viewer")]
+    #[test]
+    fn web_viewer_implies_serve() {
+        let s = parse("web_viewer_port = 9090").unwrap().serve.unwrap();
+        assert_eq!(
+            (s.bind.as_str(), s.port, s.web_viewer_port),
+            ("127.0.0.1", IMPLIED_SERVE_PORT, Some(9090))
+        );
+        assert_eq!(
+            s.web_viewer_url().unwrap(),
+            "http://127.0.0.1:9090/?url=rerun%2Bhttp://127.0.0.1:9877/proxy"
+        );
+        let s = parse("web_viewer_port = 8080\nserve_port = 7000\nserve_bind = \"::1\"")
+            .unwrap()
+            .serve
+            .unwrap();
+        assert_eq!(
+            s.web_viewer_url().unwrap(),
+            "http://[::1]:8080/?url=rerun%2Bhttp://[::1]:7000/proxy"
+        );
+        // All interfaces: the URL names this machine.
+        let s = parse("web_viewer_port = 8080\nserve_bind = \"0.0.0.0\"")
+            .unwrap()
+            .serve
+            .unwrap();
+        let url = s.web_viewer_url().unwrap();
+        assert!(!url.contains("0.0.0.0"), "{url}");
+        // The command line adds it to a config without one.
+        let mut r = parse("").unwrap();
+        r.add_web_viewer(9090).unwrap();
+        assert_eq!(r.serve.unwrap().web_viewer_port, Some(9090));
+        for (text, key) in [
+            ("web_viewer_port = 0", "rerun.web_viewer_port"),
+            (
+                "web_viewer_port = 9000\nserve_port = 9000",
+                "rerun.web_viewer_port",
+            ),
+            (
+                "web_viewer_port = 9000\nserve_bind = \"host\"",
+                "rerun.serve_bind",
+            ),
+        ] {
+            assert_eq!(parse(text).unwrap_err().key, key, "{text}");
+        }
+    }
+
+    #[cfg(not(feature = "web-viewer"))]
+    #[test]
+    fn web_viewer_needs_the_feature() {
+        let e = parse("web_viewer_port = 9090").unwrap_err();
+        assert_eq!(e.key, "rerun.web_viewer_port");
+        assert!(e.message.contains("--features web-viewer"), "{}", e.message);
+        assert!(parse("").unwrap().add_web_viewer(9090).is_err());
     }
 
     #[test]

@@ -52,13 +52,52 @@ pub fn spawn(
     queue: VisualConsumer,
 ) -> Result<JoinHandle<RerunSummary>, String> {
     let (rec, links) = open(settings)?;
+    // After the gRPC server is up (in `open`): a page that loads connects at once.
+    let web = web_viewer(settings)?;
     std::thread::Builder::new()
         .name("vgyro-rerun".into())
         .spawn({
             let period = settings.flush_period;
-            move || run(rec, links, queue, period)
+            move || {
+                // The page stays served as long as the recording it shows (dropped here,
+                // after `run`).
+                let _web = web;
+                run(rec, links, queue, period)
+            }
         })
         .map_err(|e| format!("cannot start the Rerun thread: {e}"))
+}
+
+/// The web viewer's HTTP server (stops when dropped), when `web_viewer_port` is set.
+#[cfg(feature = "web-viewer")]
+type WebServer = Option<re_web_viewer_server::WebViewerServer>;
+#[cfg(not(feature = "web-viewer"))]
+type WebServer = Option<std::convert::Infallible>;
+
+/// Serves the web viewer (Rerun's Wasm viewer, built into the binary) and prints its URL.
+fn web_viewer(s: &RerunSettings) -> Result<WebServer, String> {
+    let Some(sv) = s.serve.as_ref().filter(|sv| sv.web_viewer_port.is_some()) else {
+        return Ok(None);
+    };
+    #[cfg(feature = "web-viewer")]
+    {
+        use re_web_viewer_server::{WebViewerServer, WebViewerServerPort};
+        let port = sv.web_viewer_port.unwrap_or_default();
+        let server = WebViewerServer::new(&sv.bind, WebViewerServerPort(port)).map_err(|e| {
+            format!(
+                "rerun.web_viewer_port: cannot serve the web viewer on {}:{port}: {e}",
+                sv.bind
+            )
+        })?;
+        let url = sv.web_viewer_url().unwrap_or_default();
+        tracing::info!(%url, "rerun: web viewer served; open {url}");
+        Ok(Some(server))
+    }
+    #[cfg(not(feature = "web-viewer"))]
+    Err(format!(
+        "rerun.web_viewer_port: this vgyro was built without the web viewer (port {:?})",
+        sv.web_viewer_port
+    ))
 }
 
 type Links = Vec<(Arc<ViewerLink>, Arc<LinkStats>)>;
@@ -102,6 +141,13 @@ fn open(s: &RerunSettings) -> Result<(RecordingStream, Links), String> {
             .map_err(|e| format!("rerun.serve_port: cannot serve on {addr}: {e}"))?;
         let opts = rerun::ServerOptions {
             memory_limit: rerun::MemoryLimit::from_bytes(sv.memory_limit_bytes),
+            // The server answers browsers only from the origins it allows (localhost,
+            // 127.0.0.1 and rerun.io by default): allow the page served beside it, under
+            // whatever name or address the person typed for this machine.
+            cors_allowed_origins: sv
+                .web_viewer_port
+                .map(|p| vec![format!("http://*:{p}")])
+                .unwrap_or_default(),
             ..Default::default()
         };
         let sink = rerun::grpc_server::GrpcServerSink::new(&sv.bind, sv.port, opts)

@@ -249,3 +249,22 @@ impl std::fmt::Display for InspectReport {
         Ok(())
     }
 }
+
+/// `vgyro inspect`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    pub dump: std::path::PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `vgyro inspect`: a dump's counters and summary, as text or JSON.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let r = inspect(&a.dump)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print!("{r}");
+    }
+    Ok(())
+}

@@ -2,8 +2,9 @@
 //! file (through the capture writer), with the same reconnecting reader as `vgyro run`.
 //! The bytes are also decoded on the side so the user sees at the end what was captured.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
+use vgyro::config::Config;
 use vgyro::daemon::capture::{self, CaptureTx};
 use vgyro::daemon::source::serial::SerialConfig;
 use vgyro::daemon::source::serial::{read_port, ByteSink};
@@ -112,4 +113,62 @@ pub fn record(
         decoder: stats.into(),
         disconnects,
     })
+}
+
+/// `vgyro record`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[arg(long)]
+    pub port: String,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Take the port's settings from the `[[serial]]` entry with this port in a config.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long)]
+    pub baud: Option<u32>,
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `vgyro record`: the raw bytes of a port into a dump.
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let Args {
+        port,
+        out,
+        config,
+        baud,
+        duration_s,
+        force,
+    } = a;
+    let mut pc = match &config {
+        Some(c) => {
+            let cfg = Config::load(c)?;
+            cfg.serial
+                .iter()
+                .find(|s| s.port == port)
+                .cloned()
+                .unwrap_or_else(|| SerialConfig::with_defaults(&port))
+        }
+        None => SerialConfig::with_defaults(&port),
+    };
+    if let Some(b) = baud {
+        pc.baud = b;
+    }
+    let s = record(&pc, &out, super::cli::duration(duration_s)?, force)?;
+    eprintln!(
+        "recorded {} bytes to {}: {} frames ({} samples), {} CRC errors, {} garbage bytes, {} missing, {} disconnects",
+        s.bytes_written,
+        out.display(),
+        s.decoder.frames,
+        s.decoder.samples,
+        s.decoder.crc_errors,
+        s.decoder.garbage_bytes,
+        s.decoder.seq_gaps,
+        s.disconnects
+    );
+    Ok(())
 }

@@ -128,12 +128,15 @@ impl McapConfigRaw {
 
 // ------------------------------------------------------------------ CDR encoding
 
-/// A little-endian plain-CDR message under construction.
-struct Cdr(Vec<u8>);
+/// A little-endian plain-CDR message under construction, in a buffer the writer reuses
+/// for every message (no allocation per row once it has grown).
+struct Cdr<'a>(&'a mut Vec<u8>);
 
-impl Cdr {
-    fn new() -> Self {
-        Cdr(vec![0x00, 0x01, 0x00, 0x00])
+impl<'a> Cdr<'a> {
+    fn new(buf: &'a mut Vec<u8>) -> Self {
+        buf.clear();
+        buf.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
+        Cdr(buf)
     }
     /// Pads to a multiple of `n` counted from the byte after the encapsulation header.
     fn align(&mut self, n: usize) {
@@ -171,9 +174,9 @@ impl Cdr {
     }
 }
 
-/// The `sensor_msgs/msg/Imu` of one row (see the module doc for the fields).
-fn imu_message(r: &EstimateRow, stamp_ns: u64, frame_id: &str, attitude: bool) -> Vec<u8> {
-    let mut c = Cdr::new();
+/// The `sensor_msgs/msg/Imu` of one row into `buf` (see the module doc for the fields).
+fn imu_message(buf: &mut Vec<u8>, r: &EstimateRow, stamp_ns: u64, frame_id: &str, attitude: bool) {
+    let mut c = Cdr::new(buf);
     c.header(stamp_ns, frame_id);
     let a = &r.est.att;
     let have_q = attitude && a.q.iter().all(|v| v.is_finite());
@@ -207,15 +210,13 @@ fn imu_message(r: &EstimateRow, stamp_ns: u64, frame_id: &str, attitude: bool) -
     c.f64s(&cov);
     c.f64s(&r.accel);
     c.f64s(&[0.0; 9]);
-    c.0
 }
 
-/// The `geometry_msgs/msg/Vector3Stamped` of the plain average.
-fn average_message(r: &EstimateRow, stamp_ns: u64, frame_id: &str) -> Vec<u8> {
-    let mut c = Cdr::new();
+/// The `geometry_msgs/msg/Vector3Stamped` of the plain average into `buf`.
+fn average_message(buf: &mut Vec<u8>, r: &EstimateRow, stamp_ns: u64, frame_id: &str) {
+    let mut c = Cdr::new(buf);
     c.header(stamp_ns, frame_id);
     c.f64s(&r.average);
-    c.0
 }
 
 const SEP: &str =
@@ -270,6 +271,8 @@ pub struct McapOut {
     last_flush_us: Option<u64>,
     /// Messages written.
     pub messages: u64,
+    /// The message being encoded (reused).
+    buf: Vec<u8>,
 }
 
 fn mcap_err(path: &Path, e: impl std::fmt::Display) -> std::io::Error {
@@ -314,6 +317,7 @@ impl McapOut {
             n_sources,
             last_flush_us: None,
             messages: 0,
+            buf: Vec::with_capacity(512),
         })
     }
 
@@ -355,27 +359,33 @@ impl McapOut {
 
     /// Writes the messages of one row.
     pub fn write(&mut self, r: &EstimateRow) -> std::io::Result<()> {
-        let frame_id = self.settings.frame_id.clone();
-        let attitude = self.attitude;
         let b = self.board(r.source)?;
         let (t0_us, wall0_ns) = *b
             .anchor
             .get_or_insert_with(|| (r.t_board_us, crate::outputs::udp::host_unix_ns(r.host_ns)));
         let stamp = wall0_ns + r.t_board_us.saturating_sub(t0_us) * 1000;
-        let (imu, average, seq) = (b.imu, b.average, b.seq);
+        let (imu, average, sequence) = (b.imu, b.average, b.seq);
         b.seq = b.seq.wrapping_add(1);
-        for (channel_id, data) in [
-            (imu, imu_message(r, stamp, &frame_id, attitude)),
-            (average, average_message(r, stamp, &frame_id)),
-        ] {
-            let header = mcap::records::MessageHeader {
+        for channel_id in [imu, average] {
+            if channel_id == imu {
+                imu_message(
+                    &mut self.buf,
+                    r,
+                    stamp,
+                    &self.settings.frame_id,
+                    self.attitude,
+                );
+            } else {
+                average_message(&mut self.buf, r, stamp, &self.settings.frame_id);
+            }
+            let header = ::mcap::records::MessageHeader {
                 channel_id,
-                sequence: seq,
+                sequence,
                 log_time: stamp,
                 publish_time: stamp,
             };
             self.w
-                .write_to_known_channel(&header, &data)
+                .write_to_known_channel(&header, &self.buf)
                 .map_err(|e| mcap_err(&self.path, e))?;
             self.messages += 1;
         }
@@ -427,7 +437,8 @@ mod tests {
     #[test]
     fn the_imu_message_reads_back_with_the_import_s_cdr_reader() {
         let r = row();
-        let m = imu_message(&r, 1_700_000_000_123_456_789, "vgyro", false);
+        let mut m = Vec::new();
+        imu_message(&mut m, &r, 1_700_000_000_123_456_789, "vgyro", false);
         let back = crate::import::cdr::decode_imu(&m).expect("decodes");
         assert_eq!(back.stamp_sec, 1_700_000_000);
         assert_eq!(back.stamp_nanosec, 123_456_789);

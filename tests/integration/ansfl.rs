@@ -582,25 +582,7 @@ fn quadrotor_fused_rate_lag_and_gain_at_the_configured_bandwidth() {
             .map(|i| folder.join(format!("IMU_{i}.csv.gz")))
             .collect();
         let mut args: Vec<&std::ffi::OsStr> = vec![os("import"), os("--out"), dump.as_os_str()];
-        for a in [
-            "--force",
-            "--time-col",
-            "time",
-            "--time-unit",
-            "s",
-            "--gyro-cols",
-            "Gyr_X,Gyr_Y,Gyr_Z",
-            "--gyro-unit",
-            "deg/s",
-            "--accel-cols",
-            "Acc_X,Acc_Y,Acc_Z",
-            "--accel-unit",
-            "m/s2",
-            "--accel-from",
-            "1",
-        ] {
-            args.push(os(a));
-        }
+        args.extend(crate::common::FLIGHT_IMPORT_ARGS.iter().map(os));
         args.extend(files.iter().map(|f| f.as_os_str()));
         vgyro(&args);
         let csv = work.join(format!("{name}.csv"));

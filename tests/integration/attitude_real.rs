@@ -141,23 +141,7 @@ fn run_flight(dir: &Path, name: &str, work: &Path) -> Flight {
     let out = Command::new(BIN)
         .args(["import", "--out"])
         .arg(&dump)
-        .args([
-            "--force",
-            "--time-col",
-            "time",
-            "--time-unit",
-            "s",
-            "--gyro-cols",
-            "Gyr_X,Gyr_Y,Gyr_Z",
-            "--gyro-unit",
-            "deg/s",
-            "--accel-cols",
-            "Acc_X,Acc_Y,Acc_Z",
-            "--accel-unit",
-            "m/s2",
-            "--accel-from",
-            "1",
-        ])
+        .args(crate::common::FLIGHT_IMPORT_ARGS)
         .args(&files)
         .output()
         .expect("vgyro import");

@@ -941,7 +941,6 @@ fn replay_csv(cfg: &Config, dump: &Path, chunking: Chunking, out: &Path) -> Stri
 
 #[test]
 fn real_golden_replays_the_same_whatever_the_chunking() {
-    let bless = std::env::var_os("VGYRO_BLESS").is_some();
     let d = tmp("golden");
     let cfg = Config::load(&root().join(format!("tests/data/{GOLDEN}.toml"))).unwrap();
     let dump = root().join(format!("tests/data/{GOLDEN}.bin"));
@@ -957,30 +956,11 @@ fn real_golden_replays_the_same_whatever_the_chunking() {
     assert!(whole == random, "random-chunk replay differs");
     let got = reduce(&whole);
     let golden = root().join(format!("tests/golden/{GOLDEN}.csv"));
-    if bless {
-        std::fs::write(&golden, &got).unwrap();
-        eprintln!("blessed {}", golden.display());
+    if crate::common::check_golden(&golden, &got, GOLDEN) {
         return;
     }
-    let want = std::fs::read_to_string(&golden)
-        .unwrap_or_else(|e| panic!("{}: {e} (bless with VGYRO_BLESS=1)", golden.display()));
-    if want != got {
-        let (i, (a, b)) = want
-            .lines()
-            .zip(got.lines())
-            .enumerate()
-            .find(|(_, (a, b))| a != b)
-            .unwrap_or((0, ("", "")));
-        panic!(
-            "replay differs from {} at line {}:\n golden: {a}\n    now: {b}\n(lines: golden {}, now {})",
-            golden.display(),
-            i + 1,
-            want.lines().count(),
-            got.lines().count()
-        );
-    }
     // 10 s at 120 Hz
-    assert_eq!(want.lines().count(), 1201);
+    assert_eq!(got.lines().count(), 1201);
 }
 
 #[test]

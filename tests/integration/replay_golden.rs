@@ -169,9 +169,8 @@ fn replay_matches_golden_whatever_the_chunking() {
         let golden = root().join(format!("tests/golden/{name}.csv"));
         let golden_summary = root().join(format!("tests/golden/{name}.summary.txt"));
         if bless {
-            std::fs::write(&golden, &whole).unwrap();
-            std::fs::write(&golden_summary, summary(&whole)).unwrap();
-            eprintln!("blessed {} and its summary", golden.display());
+            crate::common::check_golden(&golden, &whole, name);
+            crate::common::check_golden(&golden_summary, &summary(&whole), name);
             continue;
         }
         let want_summary = std::fs::read_to_string(&golden_summary).unwrap_or_else(|e| {
@@ -193,23 +192,7 @@ fn replay_matches_golden_whatever_the_chunking() {
             golden_summary.display(),
             moved.join("\n")
         );
-        let want = std::fs::read_to_string(&golden)
-            .unwrap_or_else(|e| panic!("{}: {e} (bless with VGYRO_BLESS=1)", golden.display()));
-        if want != whole {
-            let (i, (a, b)) = want
-                .lines()
-                .zip(whole.lines())
-                .enumerate()
-                .find(|(_, (a, b))| a != b)
-                .unwrap_or((0, ("", "")));
-            panic!(
-                "{name}: replay differs from {} at line {}:\n golden: {a}\n    now: {b}\n(lines: golden {}, now {})",
-                golden.display(),
-                i + 1,
-                want.lines().count(),
-                whole.lines().count()
-            );
-        }
+        crate::common::check_golden(&golden, &whole, name);
     }
 }
 

@@ -4,7 +4,7 @@
 pub mod alloc;
 pub mod rerun_tools;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// A fresh, empty scratch directory `vgyro-<area>-<name>-<pid>` under the system's temp
 /// dir (removed first if an earlier run left it). `area` keeps the modules apart: all
@@ -47,3 +47,55 @@ pub fn mcap_python() -> Option<String> {
     );
     None
 }
+
+/// `got` against the golden file `golden` (`label` names the case in the message): equal,
+/// or a panic at the first line that differs with both line counts. With `VGYRO_BLESS`
+/// set the golden is rewritten instead, and `true` is returned (the caller may bless
+/// files of its own beside it).
+pub fn check_golden(golden: &Path, got: &str, label: &str) -> bool {
+    if std::env::var_os("VGYRO_BLESS").is_some() {
+        std::fs::write(golden, got).unwrap_or_else(|e| panic!("{}: {e}", golden.display()));
+        eprintln!("blessed {}", golden.display());
+        return true;
+    }
+    let want = std::fs::read_to_string(golden)
+        .unwrap_or_else(|e| panic!("{}: {e} (bless with VGYRO_BLESS=1)", golden.display()));
+    if want != got {
+        let (i, (a, b)) = want
+            .lines()
+            .zip(got.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b)
+            .unwrap_or((0, ("", "")));
+        panic!(
+            "{label}: replay differs from {} at line {}:\n golden: {a}\n    now: {b}\n(lines: golden {}, now {})",
+            golden.display(),
+            i + 1,
+            want.lines().count(),
+            got.lines().count()
+        );
+    }
+    false
+}
+
+/// `vgyro import` of one ANSFL quadrotor flight (Hurwitz & Klein, arXiv:2310.13452) as
+/// the real-data tests and `bench/real_attitude.py` do it: the four `IMU_k.csv.gz` files
+/// (given after these arguments) as one N = 4 board on their shared clock, unit 1's
+/// accelerometer.
+pub const FLIGHT_IMPORT_ARGS: [&str; 15] = [
+    "--force",
+    "--time-col",
+    "time",
+    "--time-unit",
+    "s",
+    "--gyro-cols",
+    "Gyr_X,Gyr_Y,Gyr_Z",
+    "--gyro-unit",
+    "deg/s",
+    "--accel-cols",
+    "Acc_X,Acc_Y,Acc_Z",
+    "--accel-unit",
+    "m/s2",
+    "--accel-from",
+    "1",
+];

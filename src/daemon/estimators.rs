@@ -124,6 +124,33 @@ pub struct EstimatorBank {
     attitude: Option<Box<crate::estimation::attitude::AttitudeFilter>>,
 }
 
+/// A bank's settings, mountings and sample period: enough to build its retuned
+/// successor on another thread ([`EstimatorBank::retune_plan`]).
+#[derive(Clone, Debug)]
+pub struct RetunePlan {
+    settings: FusionSettings,
+    mounting: Vec<Mat3>,
+    sample_period: f64,
+}
+
+impl RetunePlan {
+    /// The noise model of the bank this plan came from (the one in force).
+    pub fn noise(&self) -> &ArrayNoise {
+        &self.settings.noise
+    }
+
+    /// The successor bank under `noise`, keeping the configured rate model: with
+    /// `[fusion] bandwidth_hz` q_omega is solved again for that bandwidth under the new
+    /// noise, so the tracking bandwidth holds; with `q_omega_rad2_per_s3` q_omega is kept
+    /// and the bandwidth moves with the noise (`analysis.bandwidth_hz` says where to).
+    /// Starts from scratch: [`EstimatorBank::adopt`] gives it the running state.
+    pub fn build(&self, noise: &ArrayNoise) -> Result<EstimatorBank, FusionError> {
+        let mut settings = self.settings.clone();
+        settings.noise = noise.clone();
+        EstimatorBank::new(&settings, &self.mounting, self.sample_period)
+    }
+}
+
 impl EstimatorBank {
     /// Builds the estimators for `n` gyros with the given mountings at `sample_period` s.
     pub fn new(
@@ -236,16 +263,29 @@ impl EstimatorBank {
         &self.settings.noise
     }
 
+    /// What a retune needs to build the next bank away from this one (on the
+    /// identification thread: the bandwidth solve of the stacked filter takes ~0.15 s at
+    /// N = 8, far too long for the filter thread). Allocates: call it at retune time.
+    pub fn retune_plan(&self) -> RetunePlan {
+        RetunePlan {
+            settings: self.settings.clone(),
+            mounting: self.mounting.clone(),
+            sample_period: self.sample_period,
+        }
+    }
+
     /// Retunes the Kalman filter and the optimal combination to a new noise model (same
-    /// gyros), keeping the filter's state and covariance and the configured rate model:
-    /// with `[fusion] bandwidth_hz` q_omega is solved again for that bandwidth under the new
-    /// noise, so the tracking bandwidth holds; with `q_omega_rad2_per_s3` q_omega is kept
-    /// and the bandwidth moves with the noise (`analysis.bandwidth_hz` says where to).
-    /// Allocates: call it at retune time, not per sample.
+    /// gyros): [`RetunePlan::build`] then [`EstimatorBank::adopt`] on one thread.
     pub fn retune(&mut self, noise: &ArrayNoise) -> Result<(), FusionError> {
-        let mut settings = self.settings.clone();
-        settings.noise = noise.clone();
-        let mut next = EstimatorBank::new(&settings, &self.mounting, self.sample_period)?;
+        let next = self.retune_plan().build(noise)?;
+        self.adopt(next)
+    }
+
+    /// Puts `next` (built by [`RetunePlan::build`] from this bank's plan) in force,
+    /// handing it this bank's filter state and covariance, its attitude filter (whose
+    /// virtual gyro noise figures follow the new analysis) and its error count. No
+    /// solve runs here: a handful of moves and copies.
+    pub fn adopt(&mut self, mut next: EstimatorBank) -> Result<(), FusionError> {
         match (&mut next.kalman, &self.kalman) {
             (Kalman::Aligned(new), Kalman::Aligned(old)) => new.take_state_of(old)?,
             (Kalman::Stacked(new), Kalman::Stacked(old)) => new.take_state_of(old)?,

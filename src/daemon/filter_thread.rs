@@ -201,9 +201,13 @@ fn run(
                             stats,
                             settings.output_policy == FullPolicy::Wait,
                         );
-                        if let Some(r) = identifiers[src].as_mut().and_then(Identifier::poll) {
-                            let n =
-                                apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+                        if let Some(mut r) = identifiers[src].as_mut().and_then(Identifier::poll) {
+                            let n = apply_fit(
+                                src,
+                                &mut r,
+                                &mut banks[src],
+                                settings.retune_from_online,
+                            );
                             retunes += n;
                             send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
                         }
@@ -279,8 +283,8 @@ fn run(
             }
         }
         for (src, id) in identifiers.iter_mut().enumerate() {
-            if let Some(r) = id.as_mut().and_then(Identifier::poll) {
-                let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+            if let Some(mut r) = id.as_mut().and_then(Identifier::poll) {
+                let n = apply_fit(src, &mut r, &mut banks[src], settings.retune_from_online);
                 retunes += n;
                 send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
             }
@@ -306,8 +310,8 @@ fn run(
         }
     }
     for (src, id) in identifiers.iter_mut().enumerate() {
-        if let Some(r) = id.as_mut().and_then(Identifier::finish) {
-            let n = apply_fit(src, &r, &mut banks[src], settings.retune_from_online);
+        if let Some(mut r) = id.as_mut().and_then(Identifier::finish) {
+            let n = apply_fit(src, &mut r, &mut banks[src], settings.retune_from_online);
             retunes += n;
             send_fit(visual, src, &r, last_time[src], n > 0, &banks[src]);
         }
@@ -385,11 +389,11 @@ fn feed_identifier(
         }
     }
     let Some(i) = id.as_mut() else { return };
-    let (rate, noise) = match bank {
-        BankState::Running(b) => (b.last_second_rate(), Some(b.noise())),
+    let (rate, running) = match bank {
+        BankState::Running(b) => (b.last_second_rate(), Some(b)),
         _ => (s.average_mean, None),
     };
-    i.push_second(s, rate, noise);
+    i.push_second(s, rate, || running.map(|b| b.retune_plan()));
 }
 
 /// Hands a fit to the viewer feed (a copy: once per fit period).
@@ -455,12 +459,16 @@ fn publish_health(
 }
 
 /// Logs a fit and applies its retune; returns 1 when the estimators were retuned.
-fn apply_fit(src: usize, r: &FitResult, bank: &mut BankState, retune: bool) -> u64 {
+fn apply_fit(src: usize, r: &mut FitResult, bank: &mut BankState, retune: bool) -> u64 {
     crate::daemon::identify_thread::log_fit(src, r);
-    let (Some(noise), BankState::Running(b), true) = (&r.retuned, bank, retune) else {
+    let (Some(noise), Some(next), BankState::Running(b), true) =
+        (&r.retuned, r.bank.take(), bank, retune)
+    else {
         return 0;
     };
-    match b.retune(noise) {
+    // Built on the identification thread; here only the state changes hands.
+    let adopted = next.and_then(|next| b.adopt(*next).map_err(|e| e.to_string()));
+    match adopted {
         Ok(()) => {
             let arw: Vec<String> = noise
                 .arw()

@@ -8,11 +8,15 @@
 //! fit is still running), and the result comes back through another. The filter thread
 //! polls for it without waiting, logs the estimates, and, when `[fusion]
 //! retune_from_online` is on, retunes the estimators with the guarded new noise model.
+//! The retuned estimators are built here too ([`RetunePlan::build`]: the Riccati and
+//! bandwidth solves, ~0.15 s for the stacked filter of 8 gyros), so the filter thread
+//! only hands its state over to them ([`EstimatorBank::adopt`]).
 //!
 //! A replay must give the same output every time, so there (`deterministic`) a fit
 //! submitted at board second S is waited for at second S + 1 and applied then, whatever
 //! the speed of the machine; live, it is applied whenever it is ready.
 
+use crate::daemon::estimators::{EstimatorBank, RetunePlan};
 use crate::daemon::front_end::SecondStats;
 use crate::estimation::fusion::ArrayNoise;
 use crate::estimation::online::{
@@ -23,7 +27,8 @@ use std::thread::JoinHandle;
 
 struct Job {
     online: OnlineNoise,
-    current: Option<ArrayNoise>,
+    /// The estimators in force (their noise model guards the retune), when running.
+    current: Option<RetunePlan>,
 }
 
 /// What one fit produced.
@@ -31,6 +36,9 @@ pub struct FitResult {
     pub estimate: Option<NoiseEstimate>,
     /// The guarded new noise model, when a retune was due and possible.
     pub retuned: Option<ArrayNoise>,
+    /// The estimators built for it (or why they could not be), for
+    /// [`EstimatorBank::adopt`].
+    pub bank: Option<Result<Box<EstimatorBank>, String>>,
     pub event: Option<RetuneEvent>,
     /// Each gyro axis's Allan deviation from the accumulators the fit used (telemetry).
     pub curves: Vec<crate::outputs::telemetry::AllanCurve>,
@@ -66,13 +74,23 @@ impl Identifier {
             .spawn(move || {
                 for mut job in jrx.iter() {
                     let estimate = job.online.estimate();
-                    let retuned = job.current.as_ref().and_then(|c| job.online.retune(c));
+                    let retuned = job
+                        .current
+                        .as_ref()
+                        .and_then(|c| job.online.retune(c.noise()));
                     let event = retuned
                         .as_ref()
                         .and_then(|_| job.online.last_event().cloned());
+                    let bank = match (&job.current, &retuned) {
+                        (Some(plan), Some(noise)) => {
+                            Some(plan.build(noise).map(Box::new).map_err(|e| e.to_string()))
+                        }
+                        _ => None,
+                    };
                     let res = FitResult {
                         estimate,
                         retuned,
+                        bank,
                         event,
                         curves: allan_curves(&job.online),
                     };
@@ -102,13 +120,14 @@ impl Identifier {
     }
 
     /// Feeds one board second; `rate_mean` is the body rate over it (fused, else the
-    /// average). `current` is the noise model in force, for the guarded retune. A fit is
-    /// started when one is due and none is running.
+    /// average). `current` gives the estimators in force (called only when a fit starts),
+    /// for the guarded retune and its new estimators. A fit is started when one is due
+    /// and none is running.
     pub fn push_second(
         &mut self,
         s: &SecondStats,
         rate_mean: [f64; 3],
-        current: Option<&ArrayNoise>,
+        current: impl FnOnce() -> Option<RetunePlan>,
     ) {
         let n = s.n_gyros.min(self.online.n_gyros());
         let mut valid = [false; vgyro_protocol::MAX_GYROS];
@@ -147,7 +166,7 @@ impl Identifier {
             if let Some(tx) = &self.jobs {
                 match tx.try_send(Job {
                     online: self.online.clone(),
-                    current: current.cloned(),
+                    current: current(),
                 }) {
                     Ok(()) => {
                         self.busy = true;

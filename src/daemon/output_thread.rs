@@ -47,6 +47,8 @@ pub struct HealthSettings {
     /// Host time between lines.
     pub period: std::time::Duration,
     pub visual: Option<crate::outputs::telemetry::VisualProducer>,
+    /// The web viewer's URL, named in every health line when it is served.
+    pub web_viewer_url: Option<String>,
 }
 
 impl std::fmt::Debug for HealthSettings {
@@ -138,7 +140,8 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
                 h.sources.clone(),
                 h.filter.clone(),
                 crate::daemon::frame::host_now_ns(),
-            ),
+            )
+            .with_web_viewer_url(h.web_viewer_url.clone()),
             now + h.period,
         )
     });

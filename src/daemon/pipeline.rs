@@ -167,6 +167,7 @@ fn start_threads(
                 filter: filter_health.clone(),
                 period: Duration::from_secs_f64(cfg.health_period_s),
                 visual: visual.clone(),
+                web_viewer_url: rr.serve.as_ref().and_then(|s| s.web_viewer_url()),
             }),
         },
     )?;

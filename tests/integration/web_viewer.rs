@@ -26,7 +26,13 @@ fn root() -> PathBuf {
 
 /// The demo config (simulated board, 200 Hz) plus `extra` appended.
 fn demo_config(dir: &Path, extra: &str) -> PathBuf {
-    let mut text = std::fs::read_to_string(root().join("config/demo.toml")).unwrap();
+    let text = std::fs::read_to_string(root().join("config/demo.toml")).unwrap();
+    // A health line every second (the default 10 s would make the tests wait).
+    let mut text = text.replacen("[run]\n", "[run]\nhealth_period_s = 1.0\n", 1);
+    assert!(
+        text.contains("health_period_s = 1.0"),
+        "config/demo.toml has no [run]"
+    );
     text.push('\n');
     text.push_str(extra);
     let f = dir.join("demo.toml");
@@ -206,6 +212,8 @@ fn without_the_key_no_socket_listens_and_with_it_the_page_is_served() {
     let mut d = Daemon::start(&cfg, &[]);
     d.wait_line("second=1 ", Duration::from_secs(20));
     assert_eq!(listening_ports(d.child.id()), Vec::<u16>::new());
+    let health = d.wait_line(" health ", Duration::from_secs(20));
+    assert!(!health.contains("http://"), "{health}");
     assert!(d.stop().success());
 
     // `--web-viewer PORT` alone: the page on PORT and the gRPC server it shows (the
@@ -219,6 +227,10 @@ fn without_the_key_no_socket_listens_and_with_it_the_page_is_served() {
         url,
         format!("http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy")
     );
+    // Every health line names it too (`[run] health_period_s`, 1 s here),
+    // and the STATUS= text systemd shows has the same URL.
+    let health = d.wait_line(" health ", Duration::from_secs(20));
+    assert_eq!(printed_url(&health), url, "{health}");
     let mut want = vec![web, grpc];
     want.sort_unstable();
     assert_eq!(listening_ports(d.child.id()), want);

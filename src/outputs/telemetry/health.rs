@@ -81,6 +81,8 @@ pub struct HealthSnapshot {
     pub output_lag_p99_ms: f64,
     /// Messages the viewer feed dropped (its queue full), cumulative.
     pub visual_drops: u64,
+    /// Where a browser shows the live view (`[rerun] web_viewer_port`), when served.
+    pub web_viewer_url: Option<Arc<str>>,
 }
 
 /// Turns cumulative counters into per-period snapshots.
@@ -90,6 +92,7 @@ pub struct HealthTracker {
     last_frames: u64,
     last_ns: u64,
     lag_ns: Vec<u64>,
+    web_viewer_url: Option<Arc<str>>,
 }
 
 /// Most lag samples kept per period.
@@ -103,7 +106,15 @@ impl HealthTracker {
             last_frames: 0,
             last_ns: now_ns,
             lag_ns: Vec::with_capacity(LAG_SAMPLES),
+            web_viewer_url: None,
         }
+    }
+
+    /// Every health line names the web viewer's URL (a person who missed the start-up
+    /// line finds it in `systemctl status` or the latest log lines).
+    pub fn with_web_viewer_url(mut self, url: Option<String>) -> Self {
+        self.web_viewer_url = url.map(Arc::from);
+        self
     }
 
     /// One sample's lag (host receive to its outputs sent), ns.
@@ -166,6 +177,7 @@ impl HealthTracker {
             filter_step_p99_us: f.step_p99_ns.load(Ordering::Relaxed) as f64 * 1e-3,
             output_lag_p99_ms: lag,
             visual_drops,
+            web_viewer_url: self.web_viewer_url.clone(),
         }
     }
 }
@@ -173,7 +185,7 @@ impl HealthTracker {
 impl HealthSnapshot {
     /// The health line in a few words, for systemd's `STATUS=` (`systemctl status vgyro`).
     pub fn status_line(&self) -> String {
-        format!(
+        let mut s = format!(
             "{:.1} frames/s; crc {} gaps {} resets {} drops {} disconnects {}; lag p99 {:.2} ms",
             self.frames_per_s,
             self.crc_errors,
@@ -182,7 +194,12 @@ impl HealthSnapshot {
             self.ring_drops + self.output_drops + self.visual_drops,
             self.disconnects,
             self.output_lag_p99_ms
-        )
+        );
+        if let Some(url) = &self.web_viewer_url {
+            s.push_str("; view ");
+            s.push_str(url);
+        }
+        s
     }
 
     /// The one-line summary in the log.
@@ -202,6 +219,7 @@ impl HealthSnapshot {
             retunes = self.retunes,
             bandwidth_hz = format_args!("{:.3}", self.bandwidth_hz),
             dc_gain = format_args!("{:.6}", self.dc_gain),
+            web_viewer = self.web_viewer_url.as_deref().unwrap_or("-"),
             "health"
         );
     }
@@ -233,5 +251,17 @@ mod tests {
         assert_eq!(s.frames_per_s, 100.0);
         assert_eq!(s.frames, 500);
         assert!(s.output_lag_p99_ms.is_nan());
+    }
+
+    #[test]
+    fn the_status_line_names_the_web_viewer_only_when_it_is_served() {
+        let filt = Arc::new(FilterHealth::default());
+        let mut plain = HealthTracker::new(Vec::new(), filt.clone(), 0);
+        assert!(!plain.snapshot(1, 0).status_line().contains("view"));
+        let url = "http://robot:9090/?url=rerun%2Bhttp://robot:9877/proxy";
+        let mut served =
+            HealthTracker::new(Vec::new(), filt, 0).with_web_viewer_url(Some(url.into()));
+        let line = served.snapshot(1, 0).status_line();
+        assert!(line.ends_with(&format!("; view {url}")), "{line}");
     }
 }

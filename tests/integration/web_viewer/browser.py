@@ -10,13 +10,14 @@ gone), takes two screenshots `--interval-s` apart, and prints one JSON object:
   error text, shown or not), webgl (the renderer string WebGL2 reports), console (every
   error the page logged, console and network), screenshots [{distinct colours,
   non-background fraction}], changed_fraction (pixels that differ between the two),
-  timing.
+  timing (including each screenshot's wall-clock time, Unix s).
 
 Exit status 0 when the page got that far (the caller judges the numbers), 2 when
 Chromium or the page never got there (the reason on stderr).
 
 Usage: browser.py --url URL --out shot.png [--width 1280 --height 800]
                   [--timeout-s 120] [--interval-s 3] [--chromium chromium] [--hold-s 0]
+                  [--first-out first.png]
 """
 
 import argparse
@@ -182,6 +183,7 @@ def main():
     ap.add_argument("--chromium", default="chromium")
     ap.add_argument("--online", action="store_true",
                     help="let the page reach hosts other than its own")
+    ap.add_argument("--first-out", help="also write the first screenshot here")
     ap.add_argument("--hold-s", type=float, default=0.0,
                     help="keep the page open this long after the screenshots (cost runs)")
     a = ap.parse_args()
@@ -259,13 +261,18 @@ def main():
         result["timing"] = {"canvas_visible_s": round(time.monotonic() - t0, 2)}
         time.sleep(a.settle_s)
         shots = []
+        result["timing"]["shots_unix_s"] = []
         for i in range(2):
             if i:
                 time.sleep(a.interval_s)
             png = base64.b64decode(cdp.call("Page.captureScreenshot", {"format": "png"}, session=sess)["data"])
+            result["timing"]["shots_unix_s"].append(round(time.time(), 3))
             shots.append(png)
         with open(a.out, "wb") as f:
             f.write(shots[1])
+        if a.first_out:
+            with open(a.first_out, "wb") as f:
+                f.write(shots[0])
         r = cdp.call("Runtime.evaluate", {"expression": PAGE_STATE, "returnByValue": True}, session=sess)
         result.update(json.loads(r["result"]["value"]))
         decoded = [png_pixels(s) for s in shots]

@@ -11,8 +11,12 @@ Phases, each --phase-s long, one daemon throughout:
 Prints per phase: the daemon's CPU (% of one core, schedstat of every thread), VmRSS
 (MiB) at its end and its peak, and RssAnon at its end (VmRSS also counts the binary's
 file-backed pages, among them the Wasm once served); Chromium's own CPU is not counted.
+With --series-s T, also RssAnon and the visits so far every T seconds of every phase
+(whether memory stays bounded while browsers come and go).
 
     python3 docs/rerun/web_viewer_cost.py --bin $CARGO_TARGET_DIR/release/vgyro [--phase-s 120]
+        [--phases none,one,churn,after] [--churn-s S] [--warmup-s 10] [--series-s 30]
+        [--serve-memory-mib 16]
 """
 
 import argparse
@@ -52,6 +56,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", required=True)
     ap.add_argument("--phase-s", type=float, default=120.0)
+    ap.add_argument("--churn-s", type=float, help="length of the churn phase (default --phase-s)")
+    ap.add_argument("--phases", default="none,one,churn,after")
+    ap.add_argument("--warmup-s", type=float, default=10.0,
+                    help="before the first phase (start-up; the serve history filling)")
+    ap.add_argument("--series-s", type=float, default=0.0)
+    ap.add_argument("--serve-memory-mib", type=float, default=16.0)
     ap.add_argument("--chromium", default="chromium")
     a = ap.parse_args()
     web, grpc = free_port(), free_port()
@@ -60,11 +70,12 @@ def main():
     with open(os.path.join(ROOT, "config/demo.toml")) as f:
         text = f.read()
     with open(cfg, "w") as f:
-        f.write(text + f"\n[rerun]\nserve_port = {grpc}\nweb_viewer_port = {web}\n")
+        f.write(text + f"\n[rerun]\nserve_port = {grpc}\nweb_viewer_port = {web}\n"
+                f"serve_memory_limit_mib = {a.serve_memory_mib}\n")
     daemon = subprocess.Popen([a.bin, "run", "--config", cfg], stdout=subprocess.DEVNULL,
                               stderr=open(os.path.join(d, "daemon.log"), "w"))
     url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
-    time.sleep(10)  # start-up and the first noise fits
+    time.sleep(a.warmup_s)
 
     def browser(hold_s):
         return subprocess.Popen(
@@ -74,16 +85,24 @@ def main():
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     rows = []
-    for phase in ("none", "one", "churn", "after"):
+    start = time.monotonic()
+    for phase in a.phases.split(","):
+        length = a.churn_s if phase == "churn" and a.churn_s else a.phase_s
         c0, t0 = cpu_s(daemon.pid), time.monotonic()
         peak = 0.0
-        b = browser(a.phase_s) if phase == "one" else None
+        b = browser(length) if phase == "one" else None
         visits = 0
-        while time.monotonic() - t0 < a.phase_s:
+        next_series = t0
+        while time.monotonic() - t0 < length:
             if phase == "churn" and (b is None or b.poll() is not None):
                 b = browser(0)
                 visits += 1
             peak = max(peak, rss_mib(daemon.pid))
+            if a.series_s > 0 and time.monotonic() >= next_series:
+                print(f"series phase={phase} t_s={time.monotonic() - start:.0f} visits={visits}"
+                      f" rss_anon_mib={rss_anon_mib(daemon.pid):.1f}"
+                      f" rss_mib={rss_mib(daemon.pid):.1f}", flush=True)
+                next_series += a.series_s
             time.sleep(1.0)
         c1, t1 = cpu_s(daemon.pid), time.monotonic()
         if b is not None:

@@ -65,7 +65,7 @@
 //!                        v                             v         v
 //!  sim/ (model pure; board = its byte stream) ---> estimation/ (pure: no I/O)
 //!                                                  fusion, attitude, allan, online,
-//!                                                  mounting, units
+//!                                                  math (nalgebra), mounting, units
 //! ```
 //!
 //! - [`daemon`]: the live data path and its threads (sources, ring, front end,
@@ -73,7 +73,8 @@
 //!   systemd notifications).
 //! - [`estimation`]: the pure core: [`estimation::fusion`] (first level, the virtual gyro),
 //!   [`estimation::attitude`] (second level), [`estimation::allan`] (Allan-variance engine),
-//!   [`estimation::online`] (online identification and guarded retune), mounting, units.
+//!   [`estimation::online`] (online identification and guarded retune), [`estimation::math`]
+//!   (the one math layer on nalgebra, which the simulator uses too), mounting, units.
 //! - [`outputs`]: [`outputs::udp`] (datagrams), [`outputs::mcap`] (ROS 2 MCAP recording) and
 //!   [`outputs::telemetry`] (Rerun viewer feed, health counters), side by side.
 //! - [`sim`]: the pure simulated-board model (truth for every accuracy test) and

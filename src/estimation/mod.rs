@@ -11,11 +11,14 @@
 //! - [`allan`]: the Allan-variance engine (deviations, confidence, noise fit, streaming).
 //! - [`online`]: the online identification (stationarity, segments, estimates, the
 //!   guarded retune).
+//! - [`math`]: the one math layer on nalgebra's fixed-size types (quaternions, 3-vectors,
+//!   3x3 matrices behind the project's arrays), shared with the simulator.
 //! - [`mounting`], [`units`]: mounting matrices and unit conversions.
 
 pub mod allan;
 pub mod attitude;
 pub mod fusion;
+pub mod math;
 pub mod mounting;
 pub mod online;
 pub mod units;

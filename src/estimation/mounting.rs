@@ -6,49 +6,11 @@
 //! A mounting may be any well-conditioned matrix (skewed triads are allowed); the body
 //! rate seen by one gyro is `M_i^-1 y_i`.
 
-/// Row-major 3x3 matrix.
-pub type Mat3 = [[f64; 3]; 3];
-
-/// The aligned mounting.
-pub const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+pub use super::math::{det, inverse, Mat3, I3 as IDENTITY};
 
 /// `m v`.
 pub fn mul_vec(m: &Mat3, v: [f64; 3]) -> [f64; 3] {
-    [
-        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
-    ]
-}
-
-/// Determinant.
-pub fn det(m: &Mat3) -> f64 {
-    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-}
-
-/// Inverse by the adjugate; `None` when singular.
-pub fn inverse(m: &Mat3) -> Option<Mat3> {
-    let d = det(m);
-    if !d.is_finite() || d.abs() < 1e-12 {
-        return None;
-    }
-    let c =
-        |r0: usize, c0: usize, r1: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
-    #[rustfmt::skip]
-    let adj = [
-        [ c(1, 1, 2, 2), -c(0, 1, 2, 2),  c(0, 1, 1, 2)],
-        [-c(1, 0, 2, 2),  c(0, 0, 2, 2), -c(0, 0, 1, 2)],
-        [ c(1, 0, 2, 1), -c(0, 0, 2, 1),  c(0, 0, 1, 1)],
-    ];
-    let mut out = [[0.0; 3]; 3];
-    for r in 0..3 {
-        for k in 0..3 {
-            out[r][k] = adj[r][k] / d;
-        }
-    }
-    Some(out)
+    super::math::mat_vec(m, &v)
 }
 
 /// Mounting from roll, pitch, yaw in degrees: the gyro frame is the body frame rotated by
@@ -56,22 +18,11 @@ pub fn inverse(m: &Mat3) -> Option<Mat3> {
 /// columns of `R` and `M = R'`.
 pub fn from_rpy_deg(rpy: [f64; 3]) -> Mat3 {
     let [r, p, y] = rpy.map(f64::to_radians);
-    let (sr, cr) = r.sin_cos();
-    let (sp, cp) = p.sin_cos();
-    let (sy, cy) = y.sin_cos();
-    #[rustfmt::skip]
-    let rot = [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp,     cp * sr,                cp * cr],
-    ];
-    let mut m = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            m[i][j] = rot[j][i];
-        }
-    }
-    m
+    super::math::from_na_mat(
+        &nalgebra::Rotation3::from_euler_angles(r, p, y)
+            .matrix()
+            .transpose(),
+    )
 }
 
 /// Checks that a mounting is finite and well conditioned (each row a unit-length sensing
@@ -81,7 +32,7 @@ pub fn check(m: &Mat3) -> Result<(), String> {
         return Err("mounting has a non-finite entry".into());
     }
     for (i, row) in m.iter().enumerate() {
-        let n = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
+        let n = super::math::norm(row);
         if (n - 1.0).abs() > 1e-3 {
             return Err(format!(
                 "row {i} (a sensing axis) has length {n}, expected 1"

@@ -48,9 +48,9 @@
 
 use super::model::{err, finite, non_negative, positive, SimParamError};
 use super::params::{AntiAliasParam, LinearAccelParams, OutlierParams, SimParams, VibrationParams};
-use super::quat::{self, Mat3, Quat, Vec3};
 use super::rng::Stream;
 use super::vibration::{AntiAlias, Harmonic, VibrationModel};
+use crate::estimation::math::{self, cross, Mat3, Quat, Vec3};
 use crate::estimation::units::{DEG, STANDARD_GRAVITY};
 
 /// Linear acceleration of the platform, SI.
@@ -207,7 +207,7 @@ fn vibration(v: &VibrationParams, sample_rate_hz: f64) -> Result<VibrationModel,
                 &hk("accel_amplitude_m_s2"),
                 h.accel_amplitude_m_s2,
             )?,
-            gyro_amplitude_rad_s: quat::scale(
+            gyro_amplitude_rad_s: math::scale(
                 &non_negative3(&hk("gyro_amplitude_deg_s"), h.gyro_amplitude_deg_s)?,
                 DEG,
             ),
@@ -220,7 +220,7 @@ fn vibration(v: &VibrationParams, sample_rate_hz: f64) -> Result<VibrationModel,
             &key("accel_density_m_s2_per_sqrt_hz"),
             v.accel_density_m_s2_per_sqrt_hz,
         )?,
-        gyro_density: quat::scale(
+        gyro_density: math::scale(
             &non_negative3(
                 &key("gyro_density_deg_s_per_sqrt_hz"),
                 v.gyro_density_deg_s_per_sqrt_hz,
@@ -409,25 +409,16 @@ impl EffectConstants {
     }
 }
 
-/// `a x b`.
-pub fn cross(a: &Vec3, b: &Vec3) -> Vec3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
 /// The rigid-body acceleration of a point at `r` (body frame, m) relative to the centre
 /// of rotation: `omega x (omega x r) + alpha x r`, m/s^2, body frame.
 pub fn lever_arm_accel(omega: &Vec3, alpha: &Vec3, r: &Vec3) -> Vec3 {
-    quat::add(&cross(omega, &cross(omega, r)), &cross(alpha, r))
+    math::add(&cross(omega, &cross(omega, r)), &cross(alpha, r))
 }
 
 /// The horizontal acceleration `a_T = g [C_xz, C_yz, 0] / max(C_zz, 0.2)` (navigation
 /// frame, m/s^2) of a thrust along body z whose vertical part carries the weight.
 pub fn thrust_accel(q: &Quat, g: f64) -> Vec3 {
-    let c = quat::qdcm(q);
+    let c = math::to_dcm(q);
     let czz = c[2][2].max(0.2);
     [g * c[0][2] / czz, g * c[1][2] / czz, 0.0]
 }
@@ -436,11 +427,11 @@ pub fn thrust_accel(q: &Quat, g: f64) -> Vec3 {
 /// frame: `(1 - c) C(q)' [0, 0, g] + c [0, 0, g / max(C_zz, 0.2)]` (the floor keeps the
 /// thrust finite past 78 deg of tilt).
 pub fn gravity_part(q: &Quat, g: f64, c: f64) -> Vec3 {
-    let up = quat::rotate_nav_to_body(q, &[0.0, 0.0, g]);
+    let up = math::rotate_nav_to_body(q, &[0.0, 0.0, g]);
     if c == 0.0 {
         return up;
     }
-    let czz = quat::qdcm(q)[2][2].max(0.2);
+    let czz = math::to_dcm(q)[2][2].max(0.2);
     let thrust = [0.0, 0.0, g / czz];
     std::array::from_fn(|a| (1.0 - c) * up[a] + c * thrust[a])
 }

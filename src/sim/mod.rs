@@ -7,7 +7,7 @@
 //! behind it, and whether the frame is dropped. Pure: no I/O, no clocks.
 //!
 //! Conventions: Hamilton quaternion, scalar first, `q` rotates body vectors into ENU
-//! (`quat.rs`). Sample `k` (from 0) is taken at `t_k = k dt`, `dt = 1 / sample_rate_hz`;
+//! (`estimation/math.rs`, shared with the attitude filter). Sample `k` (from 0) is taken at `t_k = k dt`, `dt = 1 / sample_rate_hz`;
 //! board time `t_us = t0_us + round(k dt 1e6)` (wrapping u32), `seq = k mod 2^16`.
 //!
 //! Measurement of gyro i (its sensor axes), at the instant `t_k`:
@@ -43,13 +43,13 @@ mod model;
 mod motion;
 mod noise;
 mod params;
-pub mod quat;
+
 pub mod rng;
 mod sensors;
 mod truth;
 pub mod vibration;
 
-pub use effects::{cross, gravity_part, lever_arm_accel, Effects, LinearModel, OutlierModel};
+pub use effects::{gravity_part, lever_arm_accel, Effects, LinearModel, OutlierModel};
 pub use model::{
     cholesky_psd, Disturbance, GyroModel, Motion, SimModel, SimParamError, Step, I16_FULL_SCALE,
     TEMP_SCALE_C_PER_COUNT,
@@ -63,9 +63,9 @@ pub use sensors::{to_counts, AngleQuantizer};
 pub use truth::{truth_csv_header, write_truth_row};
 pub use vibration::{alias_hz, front_end_gain, AntiAlias, Harmonic, VibrationModel};
 
+use crate::estimation::math::{self, Mat3, Quat, Vec3};
 use motion::Trajectory;
 use noise::ArrayNoise;
-use quat::{Mat3, Quat, Vec3};
 use rng::{stream_id, Stream};
 use vgyro_protocol::{Descriptor, Sample, Status, MAX_GYROS};
 
@@ -170,8 +170,8 @@ impl Burst {
                 1 + (u.ln() / p.ln()).floor().min(1e9) as u64
             };
             let d: Vec3 = std::array::from_fn(|_| s.normal());
-            let norm = quat::norm(&d).max(1e-12);
-            self.value = quat::scale(&d, size / norm);
+            let norm = math::norm(&d).max(1e-12);
+            self.value = math::scale(&d, size / norm);
             self.unit = ((s.uniform() * n as f64) as usize).min(n.saturating_sub(1));
         }
         if self.left > 0 && size > 0.0 {
@@ -210,9 +210,9 @@ impl Simulator {
             for v in d.iter_mut() {
                 *v = cons.normal();
             }
-            let delta = quat::scale(&[d[0], d[1], d[2]], g.misalignment_std_rad);
-            let r = quat::qdcm(&quat::qexp(&delta));
-            let mut m = quat::mat_mul(&g.mounting, &quat::transpose(&r));
+            let delta = math::scale(&[d[0], d[1], d[2]], g.misalignment_std_rad);
+            let r = math::to_dcm(&math::qexp(&delta));
+            let mut m = math::mat_mul(&g.mounting, &math::transpose(&r));
             for (a, row) in m.iter_mut().enumerate() {
                 let s = 1.0 + g.scale_factor_std * d[3 + a];
                 for v in row.iter_mut() {
@@ -315,19 +315,19 @@ impl Simulator {
         let qs = if s == t {
             *q
         } else {
-            quat::qmul(q, &quat::qexp(&quat::scale(&w, s - t)))
+            math::qmul(q, &math::qexp(&math::scale(&w, s - t)))
         };
         let c = m.effects.linear.as_ref().map_or(0.0, |l| l.thrust_fraction);
         let mut f = effects::gravity_part(&qs, m.gravity_m_s2, c);
         if let (Some(l), Some(fx)) = (&m.effects.linear, &self.fx) {
-            f = quat::add(&f, &fx.consts.linear_accel(s));
-            f = quat::add(&f, &effects::cross(&w, &l.body_velocity_m_s));
+            f = math::add(&f, &fx.consts.linear_accel(s));
+            f = math::add(&f, &math::cross(&w, &l.body_velocity_m_s));
             if l.drag_per_s > 0.0 {
-                let drag = quat::scale(&fx.drag_velocity, -l.drag_per_s);
-                f = quat::add(&f, &quat::rotate_nav_to_body(&qs, &drag));
+                let drag = math::scale(&fx.drag_velocity, -l.drag_per_s);
+                f = math::add(&f, &math::rotate_nav_to_body(&qs, &drag));
             }
         }
-        quat::add(&f, &effects::lever_arm_accel(&w, &alpha, r))
+        math::add(&f, &effects::lever_arm_accel(&w, &alpha, r))
     }
 
     /// One jittered sampling instant `t + offset + e`, `e ~ N(0, sigma^2)` clamped to
@@ -395,8 +395,8 @@ impl Simulator {
             let g = &m.gyros[i];
             let b = self.noise.bias(i);
             let ideal = match &fxf {
-                Some(f) => quat::mat_vec(&self.m_true[i], &f.rate[i]),
-                None => quat::mat_vec(&self.m_true[i], &omega),
+                Some(f) => math::mat_vec(&self.m_true[i], &f.rate[i]),
+                None => math::mat_vec(&self.m_true[i], &omega),
             };
             let mut sat = false;
             for a in 0..3 {
@@ -418,7 +418,7 @@ impl Simulator {
                 status |= 1 << i;
             }
             bias_rad_s[i] = match &fxf {
-                Some(f) => quat::add(&b, &f.extra_truth[i]),
+                Some(f) => math::add(&b, &f.extra_truth[i]),
                 None => b,
             };
         }
@@ -427,10 +427,10 @@ impl Simulator {
         // Accelerometer.
         let mut f = match &fxf {
             Some(x) => x.accel,
-            None => quat::rotate_nav_to_body(&self.q, &[0.0, 0.0, m.gravity_m_s2]),
+            None => math::rotate_nav_to_body(&self.q, &[0.0, 0.0, m.gravity_m_s2]),
         };
         for d in m.accel_bursts.iter().filter(|d| d.active(t)) {
-            f = quat::add(&f, &d.value);
+            f = math::add(&f, &d.value);
         }
         let mut accel = [0i16; 3];
         for a in 0..3 {
@@ -447,9 +447,9 @@ impl Simulator {
             // No magnetometer: zeros, never fresh.
         } else if self.mag_countdown == 0 {
             self.mag_countdown = m.mag_divider - 1;
-            let mut b = quat::rotate_nav_to_body(&self.q, &m.mag_field_n_ut);
+            let mut b = math::rotate_nav_to_body(&self.q, &m.mag_field_n_ut);
             for d in m.mag_anomalies.iter().filter(|d| d.active(t)) {
-                b = quat::add(&b, &d.value);
+                b = math::add(&b, &d.value);
             }
             let mut counts = [0i16; 3];
             let mut sat = false;
@@ -556,18 +556,18 @@ impl Simulator {
             let s = self.instant(t, offset);
             let v = self.vibration_at(s);
             let f_slow = self.specific_force(&q, t, s, &r);
-            let f = quat::add(&f_slow, &v.accel_m_s2);
+            let f = math::add(&f_slow, &v.accel_m_s2);
             let (k_t, g_s) = match self.fx.as_ref() {
                 Some(fx) => (fx.consts.temp_coeff[i], fx.consts.g_sens[i]),
                 None => ([0.0; 3], [[0.0; 3]; 3]),
             };
-            let thermal = quat::scale(&k_t, dtemp);
-            out.rate[i] = quat::add(&self.traj.rate(s), &v.gyro_rad_s);
-            out.extra[i] = quat::add(&thermal, &quat::mat_vec(&g_s, &f));
-            out.extra_truth[i] = quat::add(&thermal, &quat::mat_vec(&g_s, &f_slow));
+            let thermal = math::scale(&k_t, dtemp);
+            out.rate[i] = math::add(&self.traj.rate(s), &v.gyro_rad_s);
+            out.extra[i] = math::add(&thermal, &math::mat_vec(&g_s, &f));
+            out.extra_truth[i] = math::add(&thermal, &math::mat_vec(&g_s, &f_slow));
             if let Some((u, val)) = gyro_outlier {
                 if u == i {
-                    out.extra[i] = quat::add(&out.extra[i], &val);
+                    out.extra[i] = math::add(&out.extra[i], &val);
                 }
             }
         }
@@ -575,9 +575,9 @@ impl Simulator {
         let (offset, r) = (fx.accel_sample_offset_s, fx.accel_lever_arm_m);
         let s = self.instant(t, offset);
         let v = self.vibration_at(s);
-        out.accel = quat::add(&self.specific_force(&q, t, s, &r), &v.accel_m_s2);
+        out.accel = math::add(&self.specific_force(&q, t, s, &r), &v.accel_m_s2);
         if let Some(val) = accel_outlier {
-            out.accel = quat::add(&out.accel, &val);
+            out.accel = math::add(&out.accel, &val);
         }
         let sigma = self.model.effects.timestamp_jitter_std_s;
         if let Some(fx) = self.fx.as_mut().filter(|_| sigma > 0.0) {
@@ -596,7 +596,7 @@ impl Simulator {
         if let (Some(fx), (c, k)) = (self.fx.as_mut(), drag) {
             if k > 0.0 {
                 // Exact for a_T held over the frame (effects.rs).
-                let a = quat::scale(&effects::thrust_accel(&q, self.model.gravity_m_s2), c);
+                let a = math::scale(&effects::thrust_accel(&q, self.model.gravity_m_s2), c);
                 let e = (-k * dt).exp();
                 let gain = (1.0 - e) / k;
                 fx.drag_velocity = std::array::from_fn(|i| e * fx.drag_velocity[i] + gain * a[i]);

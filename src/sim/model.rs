@@ -15,7 +15,7 @@
 
 use super::noise::FlickerBank;
 use super::params::{AxisParam, SimParams};
-use super::quat::{self, Mat3, Quat, Vec3};
+use crate::estimation::math::{self, Mat3, Quat, Vec3};
 use crate::estimation::units::{
     ARCSEC, DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H, STANDARD_GRAVITY,
 };
@@ -194,11 +194,11 @@ pub(super) fn positive(key: &str, v: f64) -> Result<f64, SimParamError> {
 }
 
 fn unit_vector(key: &str, v: [f64; 3]) -> Result<Vec3, SimParamError> {
-    let n = quat::norm(&v);
+    let n = math::norm(&v);
     if !(n.is_finite() && n > 0.0) {
         return err(key, format!("must be a finite non-zero vector, got {v:?}"));
     }
-    Ok(quat::scale(&v, 1.0 / n))
+    Ok(math::scale(&v, 1.0 / n))
 }
 
 pub(super) fn axis(key: &str, a: &AxisParam) -> Result<Vec3, SimParamError> {
@@ -330,7 +330,7 @@ impl SimParams {
         }
         for (i, m) in mounting.iter().enumerate() {
             for (r, row) in m.iter().enumerate() {
-                let n = quat::norm(row);
+                let n = math::norm(row);
                 if !(n.is_finite() && (n - 1.0).abs() < 1e-6) {
                     return err(
                         format!("mounting[{i}]"),
@@ -458,7 +458,7 @@ impl SimParams {
                 for c in v {
                     finite(&key("bias_offset_deg_per_h"), c)?;
                 }
-                g.bias_offset_rad_s = quat::scale(&v, DEG_PER_H);
+                g.bias_offset_rad_s = math::scale(&v, DEG_PER_H);
             }
             if let Some(v) = o.lever_arm_m {
                 for c in v {
@@ -473,7 +473,7 @@ impl SimParams {
                 for c in v {
                     finite(&key("bias_temp_coeff_deg_s_per_c"), c)?;
                 }
-                g.bias_temp_coeff_rad_s_per_c = Some(quat::scale(&v, DEG));
+                g.bias_temp_coeff_rad_s_per_c = Some(math::scale(&v, DEG));
             }
             if let Some(m) = o.g_sensitivity_deg_s_per_g {
                 let k = DEG / STANDARD_GRAVITY;
@@ -565,7 +565,7 @@ impl SimParams {
         let (dip, h) = (dip * DEG, f * (dip * DEG).cos());
         let mag_field_n_ut = [h * decl.sin(), h * decl.cos(), -f * dip.sin()];
 
-        let q0 = quat::from_roll_pitch_yaw(
+        let q0 = math::from_euler_zyx(
             finite("simulator.initial_roll_deg", p.initial_roll_deg)? * DEG,
             finite("simulator.initial_pitch_deg", p.initial_pitch_deg)? * DEG,
             finite("simulator.initial_yaw_deg", p.initial_yaw_deg)? * DEG,
@@ -582,7 +582,7 @@ impl SimParams {
             accel_bursts.push(Disturbance {
                 start_s: start,
                 end_s: start + dur,
-                value: quat::scale(&dir, mag),
+                value: math::scale(&dir, mag),
             });
         }
         let mut mag_anomalies = Vec::new();

@@ -22,8 +22,8 @@
 
 use super::model::{axis, err, finite, non_negative, positive, Motion, SimParamError, Step};
 use super::params::MotionParams;
-use super::quat::{self, Quat, Vec3};
 use super::rng::{stream_id, Stream};
+use crate::estimation::math::{self, Quat, Vec3};
 use crate::estimation::units::DEG;
 use std::f64::consts::PI;
 
@@ -85,13 +85,13 @@ impl Trajectory {
             Motion::Steps(steps) => steps
                 .iter()
                 .filter(|s| t >= s.start_s && t < s.end_s)
-                .fold([0.0; 3], |acc, s| quat::add(&acc, &s.rate_rad_s)),
+                .fold([0.0; 3], |acc, s| math::add(&acc, &s.rate_rad_s)),
             Motion::Sine {
                 axis,
                 amplitude_rad_s,
                 frequency_hz,
                 phase_rad,
-            } => quat::scale(
+            } => math::scale(
                 axis,
                 amplitude_rad_s * (2.0 * PI * frequency_hz * t + phase_rad).sin(),
             ),
@@ -119,7 +119,7 @@ impl Trajectory {
                 phase_rad,
             } => {
                 let w = 2.0 * PI * frequency_hz;
-                quat::scale(axis, amplitude_rad_s * w * (w * t + phase_rad).cos())
+                math::scale(axis, amplitude_rad_s * w * (w * t + phase_rad).cos())
             }
             Motion::Random { .. } => {
                 let mut a = [0.0; 3];
@@ -152,7 +152,7 @@ impl Trajectory {
                         // The rate is constant on [t, e): read it at the start (steps are
                         // half-open, so the start is inside the piece).
                         let w = self.rate(t);
-                        q = quat::qmul(&q, &quat::qexp(&quat::scale(&w, e - t)));
+                        q = math::qmul(&q, &math::qexp(&math::scale(&w, e - t)));
                         t = e;
                     }
                 }
@@ -169,7 +169,7 @@ impl Trajectory {
                 let d = amplitude_rad_s
                     * ((w * t_a + phase_rad).cos() - (w * t_b + phase_rad).cos())
                     / w;
-                quat::qmul(q, &quat::qexp(&quat::scale(axis, d)))
+                math::qmul(q, &math::qexp(&math::scale(axis, d)))
             }
             Motion::Random { .. } => {
                 let n = ((t_b - t_a) / self.h_max).ceil().max(1.0) as usize;
@@ -182,14 +182,14 @@ impl Trajectory {
                     let t = t_a + k as f64 * h;
                     let w1 = self.rate(t + c1 * h);
                     let w2 = self.rate(t + c2 * h);
-                    let p1 = quat::add(&quat::scale(&w1, a1 * h), &quat::scale(&w2, a2 * h));
-                    let p2 = quat::add(&quat::scale(&w1, a2 * h), &quat::scale(&w2, a1 * h));
-                    q = quat::qmul(&quat::qmul(&q, &quat::qexp(&p1)), &quat::qexp(&p2));
+                    let p1 = math::add(&math::scale(&w1, a1 * h), &math::scale(&w2, a2 * h));
+                    let p2 = math::add(&math::scale(&w1, a2 * h), &math::scale(&w2, a1 * h));
+                    q = math::qmul(&math::qmul(&q, &math::qexp(&p1)), &math::qexp(&p2));
                 }
                 q
             }
         };
-        quat::qnormalize(&out)
+        math::qrenormalize(&out)
     }
 }
 
@@ -204,7 +204,7 @@ pub(super) fn validate_motion(m: &MotionParams) -> Result<Motion, SimParamError>
                 let start = finite(&key("start_s"), s.start_s)?;
                 let dur = non_negative(&key("duration_s"), s.duration_s)?;
                 let rate = match (&s.axis, s.rate_deg_s, s.rate_vector_deg_s) {
-                    (Some(a), Some(r), None) => quat::scale(
+                    (Some(a), Some(r), None) => math::scale(
                         &axis(&key("axis"), a)?,
                         finite(&key("rate_deg_s"), r)? * DEG,
                     ),
@@ -212,7 +212,7 @@ pub(super) fn validate_motion(m: &MotionParams) -> Result<Motion, SimParamError>
                         for c in v {
                             finite(&key("rate_vector_deg_s"), c)?;
                         }
-                        quat::scale(&v, DEG)
+                        math::scale(&v, DEG)
                     }
                     _ => {
                         return err(
@@ -299,15 +299,15 @@ mod tests {
 
     /// Rotation angle of `r* (x) q`: 2 |vector part| (accurate for small angles).
     fn angle_between(q: &Quat, r: &Quat) -> f64 {
-        let e = quat::qmul(&[r[0], -r[1], -r[2], -r[3]], q);
-        2.0 * quat::norm(&[e[1], e[2], e[3]])
+        let e = math::qmul(&[r[0], -r[1], -r[2], -r[3]], q);
+        2.0 * math::norm(&[e[1], e[2], e[3]])
     }
 
     /// Reference: RK4 on dq/dt = q (x) [0, w] / 2 with a very small step.
     fn rk4(traj: &Trajectory, q: Quat, t_a: f64, t_b: f64, n: usize) -> Quat {
         let f = |t: f64, q: &Quat| {
             let w = traj.rate(t);
-            let d = quat::qmul(q, &[0.0, w[0], w[1], w[2]]);
+            let d = math::qmul(q, &[0.0, w[0], w[1], w[2]]);
             [0.5 * d[0], 0.5 * d[1], 0.5 * d[2], 0.5 * d[3]]
         };
         let h = (t_b - t_a) / n as f64;
@@ -330,7 +330,7 @@ mod tests {
                 q[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             }
         }
-        quat::qnormalize(&q)
+        math::qrenormalize(&q)
     }
 
     #[test]
@@ -342,11 +342,11 @@ mod tests {
             components: 8,
         };
         let traj = Trajectory::new(&m, 5, 0.005);
-        let mut q = quat::IDENTITY_Q;
+        let mut q = math::IDENTITY_Q;
         for k in 0..400 {
             q = traj.advance(&q, k as f64 * 0.005, (k + 1) as f64 * 0.005);
         }
-        let r = rk4(&traj, quat::IDENTITY_Q, 0.0, 2.0, 40_000);
+        let r = rk4(&traj, math::IDENTITY_Q, 0.0, 2.0, 40_000);
         assert!(angle_between(&q, &r) < 1e-9, "{}", angle_between(&q, &r));
         // The motion actually moved.
         assert!(q[0] < 0.999);
@@ -361,8 +361,8 @@ mod tests {
             phase_rad: 0.3,
         };
         let traj = Trajectory::new(&m, 5, 0.005);
-        let q = traj.advance(&quat::IDENTITY_Q, 0.1, 1.3);
-        let r = rk4(&traj, quat::IDENTITY_Q, 0.1, 1.3, 20_000);
+        let q = traj.advance(&math::IDENTITY_Q, 0.1, 1.3);
+        let r = rk4(&traj, math::IDENTITY_Q, 0.1, 1.3, 20_000);
         assert!(angle_between(&q, &r) < 1e-9, "{}", angle_between(&q, &r));
     }
 }

@@ -20,8 +20,8 @@
 //! ADEV within 5 % of `0.664 B` over `[tau_min, tau_max]` (unit-tested below).
 
 use super::model::SimModel;
-use super::quat::Vec3;
 use super::rng::{stream_id, Stream};
+use crate::estimation::math::Vec3;
 
 /// Correlation times and per-process variance of the bias-instability model.
 #[derive(Clone, Debug, PartialEq)]

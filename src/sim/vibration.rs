@@ -34,8 +34,8 @@
 use std::collections::VecDeque;
 use std::f64::consts::PI;
 
-use super::quat::Vec3;
 use super::rng::{stream_id, Stream};
+use crate::estimation::math::Vec3;
 
 /// The front end that turns the internal-rate vibration into samples.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -17,7 +17,7 @@ mod harness;
 
 use baselines::{enu_to_nwu, nwu_to_enu, Baseline, Gains};
 use harness::{angle_error, record, ErrStats, Mekf, Scenario};
-use vgyro::estimation::attitude::quat;
+use vgyro::estimation::math as quat;
 use vgyro::estimation::units::{DEG, DEG_PER_H};
 
 /// Seconds of the manoeuvre left out of the statistics (the bias settles).

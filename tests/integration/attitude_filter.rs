@@ -6,9 +6,9 @@
 //! exactly and NEES has a chi-square law), or plus the simulator's own gyro error.
 
 use vgyro::estimation::attitude::{
-    quat, AttitudeError, AttitudeFilter, AttitudeFlags, AttitudeSettings, InitialAttitude,
-    UpdateOutcome,
+    AttitudeError, AttitudeFilter, AttitudeFlags, AttitudeSettings, InitialAttitude, UpdateOutcome,
 };
+use vgyro::estimation::math as quat;
 use vgyro::estimation::units::{DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H};
 use vgyro::sim::rng::Stream;
 use vgyro::sim::{MotionParams, SimParams, Simulator};
@@ -442,7 +442,7 @@ fn run(c: &Case) -> Run {
         let e_t = quat::qlog(&quat::qmul(&quat::qconj(&q_hat), &s1.truth.q));
         let e_b = quat::sub(&b_true, &f.bias());
         let e = nalgebra::Vector6::new(e_t[0], e_t[1], e_t[2], e_b[0], e_b[1], e_b[2]);
-        let pm = nalgebra::Matrix6::from_fn(|i, j| f.covariance()[i][j]);
+        let pm = *f.covariance();
         let nees = pm
             .cholesky()
             .map(|ch| e.dot(&ch.solve(&e)))
@@ -450,7 +450,7 @@ fn run(c: &Case) -> Run {
         out.nees.push(nees);
         out.nav_err.push(quat::mat_vec(&quat::to_dcm(&q_hat), &e_t));
         out.bias_err = e_b;
-        out.bias_std = std::array::from_fn(|a| f.covariance()[a + 3][a + 3].sqrt());
+        out.bias_std = std::array::from_fn(|a| f.covariance()[(a + 3, a + 3)].sqrt());
         s0 = s1;
     }
     out

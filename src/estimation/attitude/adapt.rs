@@ -59,7 +59,7 @@
 //! nothing longer than the averaging window is measured. The mean's variance, for the
 //! initial attitude, is `w r_d` per axis.
 
-use super::quat::{self, Vec3};
+use crate::estimation::math::{self, Vec3};
 
 /// The transported mean and spread of one vector sensor (module doc).
 #[derive(Clone, Copy, Debug, Default)]
@@ -84,10 +84,10 @@ impl Transported {
         if self.n == 0 {
             return;
         }
-        let back = quat::to_dcm(&quat::qexp(phi));
-        self.mean = quat::mat_t_vec(&back, &self.mean);
+        let back = math::to_dcm(&math::qexp(phi));
+        self.mean = math::mat_t_vec(&back, &self.mean);
         if let Some(d) = self.last_d {
-            self.last_d = Some(quat::mat_t_vec(&back, &d));
+            self.last_d = Some(math::mat_t_vec(&back, &d));
         }
     }
 
@@ -110,23 +110,23 @@ impl Transported {
             return;
         }
         let k = self.n + 1;
-        let d = quat::sub(y, &self.mean);
+        let d = math::sub(y, &self.mean);
         let b = (1.0 / (k - 1) as f64).max(floor);
         let inflate = 1.0 + self.w2;
-        let mut d2 = quat::dot(&d, &d) / 3.0;
+        let mut d2 = math::dot(&d, &d) / 3.0;
         let spread = v0.max(self.s2);
         if self.n >= 2 && spread > 0.0 {
             d2 = d2.min(c * spread * inflate);
         }
         self.s2 += b * (d2 / inflate - self.s2);
         if let Some(prev) = self.last_d {
-            let lag = quat::dot(&d, &prev) / 3.0 / inflate;
+            let lag = math::dot(&d, &prev) / 3.0 / inflate;
             let bound = c * spread;
             self.c1 += b * (lag.clamp(-bound, bound) - self.c1);
         }
         self.last_d = Some(d);
         let a = (1.0 / k as f64).max(floor);
-        self.mean = quat::add(&self.mean, &quat::scale(&d, a));
+        self.mean = math::add(&self.mean, &math::scale(&d, a));
         self.w2 = (1.0 - a) * (1.0 - a) * self.w2 + a * a;
         self.n = k;
     }
@@ -188,19 +188,19 @@ mod tests {
         let mut rng = Stream::new(3, 2);
         let (dt, tau) = (0.005, 10.0);
         let w = [90f64.to_radians(), 0.0, 0.0];
-        let mut q = quat::IDENTITY_Q;
+        let mut q = math::IDENTITY_Q;
         let mut e = [0.0; 3];
         let rho = 0.9f64;
         let s = (1.0 - rho * rho).sqrt();
         for _ in 0..40_000 {
-            let phi = quat::scale(&w, dt);
-            q = quat::qmul(&q, &quat::qexp(&phi));
+            let phi = math::scale(&w, dt);
+            q = math::qmul(&q, &math::qexp(&phi));
             t.transport(&phi);
             for v in e.iter_mut() {
                 *v = rho * *v + s * rng.normal();
             }
-            let g = quat::mat_t_vec(&quat::to_dcm(&q), &[0.0, 0.0, 9.8]);
-            t.add(&quat::add(&g, &e), dt, tau, 16.0, 0.0);
+            let g = math::mat_t_vec(&math::to_dcm(&q), &[0.0, 0.0, 9.8]);
+            t.add(&math::add(&g, &e), dt, tau, 16.0, 0.0);
         }
         assert!((t.s2 - 1.0).abs() < 0.25, "s2 {}", t.s2);
         assert!(
@@ -208,9 +208,9 @@ mod tests {
             "rho {}",
             t.rho(dt, tau)
         );
-        let g = quat::mat_t_vec(&quat::to_dcm(&q), &[0.0, 0.0, 9.8]);
+        let g = math::mat_t_vec(&math::to_dcm(&q), &[0.0, 0.0, 9.8]);
         assert!(
-            quat::norm(&quat::sub(&t.mean, &g)) < 0.5,
+            math::norm(&math::sub(&t.mean, &g)) < 0.5,
             "{:?} {g:?}",
             t.mean
         );

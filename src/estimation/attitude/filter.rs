@@ -32,9 +32,12 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::adapt::Transported;
-use super::linalg::{self, Mat6};
 use super::output::{AttitudeCounters, AttitudeFlags, AttitudeOutput};
-use super::quat::{self, Mat3, Quat, Vec3};
+use crate::estimation::math::{self, Mat3, Quat, Vec3};
+use nalgebra::{Matrix3, Matrix6};
+
+/// The 6x6 error covariance (nalgebra, on the stack): `dtheta` body axes then `db`.
+pub type Mat6 = Matrix6<f64>;
 use super::settings::{AttitudeError, AttitudeSettings, Derived};
 use super::triad;
 
@@ -80,36 +83,31 @@ pub const UNAIDED_AFTER_S: f64 = 15.0;
 
 /// `J_r(phi)`, the right Jacobian of SO(3) (series below |phi| = 1e-4: error < 1e-17).
 pub(super) fn right_jacobian(phi: &Vec3) -> Mat3 {
-    let a2 = quat::dot(phi, phi);
+    let a2 = math::dot(phi, phi);
     let (c1, c2) = if a2 < 1e-8 {
         (0.5 - a2 / 24.0, 1.0 / 6.0 - a2 / 120.0)
     } else {
         let a = a2.sqrt();
         ((1.0 - a.cos()) / a2, (a - a.sin()) / (a2 * a))
     };
-    let s = quat::skew(phi);
-    let s2 = quat::mat_mul(&s, &s);
-    let mut j = quat::I3;
-    for r in 0..3 {
-        for c in 0..3 {
-            j[r][c] += -c1 * s[r][c] + c2 * s2[r][c];
-        }
-    }
-    j
+    let s = math::na_vec(phi).cross_matrix();
+    math::from_na_mat(&(Matrix3::identity() - s * c1 + s * s * c2))
+}
+
+/// `(p + p') / 2`.
+pub(super) fn symmetrized(p: &Mat6) -> Mat6 {
+    (p + p.transpose()) * 0.5
 }
 
 /// `Phi` of one prediction with corrected rate `u` (rad/s) over `dt` (s).
 pub(super) fn transition(u: &Vec3, dt: f64) -> Mat6 {
-    let phi = quat::scale(u, dt);
-    let a = quat::transpose(&quat::to_dcm(&quat::qexp(&phi)));
+    let phi = math::scale(u, dt);
+    let a = math::transpose(&math::to_dcm(&math::qexp(&phi)));
     let j = right_jacobian(&phi);
-    let mut f = linalg::identity6();
-    for r in 0..3 {
-        for c in 0..3 {
-            f[r][c] = a[r][c];
-            f[r][c + 3] = -j[r][c] * dt;
-        }
-    }
+    let mut f = Mat6::identity();
+    f.fixed_view_mut::<3, 3>(0, 0).copy_from(&math::na_mat(&a));
+    f.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(math::na_mat(&j) * -dt));
     f
 }
 
@@ -121,9 +119,9 @@ impl AttitudeFilter {
         let mut f = Self {
             settings,
             d,
-            q: quat::IDENTITY_Q,
+            q: math::IDENTITY_Q,
             b: [0.0; 3],
-            p: linalg::ZERO6,
+            p: Mat6::zeros(),
             initialised: false,
             rate: [0.0; 3],
             flags: AttitudeFlags::NONE,
@@ -143,7 +141,7 @@ impl AttitudeFilter {
 
     /// Back to the state `new` built (counters kept: they are lifetime totals).
     pub fn reset(&mut self) {
-        self.q = quat::IDENTITY_Q;
+        self.q = math::IDENTITY_Q;
         self.b = [0.0; 3];
         self.rate = [0.0; 3];
         self.flags = AttitudeFlags::NONE;
@@ -152,7 +150,7 @@ impl AttitudeFilter {
         self.avg_t_s = 0.0;
         self.last_dt = 0.0;
         self.initialised = false;
-        self.p = self.initial_covariance(&quat::IDENTITY_Q, self.d.tilt_var, self.d.yaw_var);
+        self.p = self.initial_covariance(&math::IDENTITY_Q, self.d.tilt_var, self.d.yaw_var);
         if let Some(q0) = self.d.q0 {
             self.start_at(q0);
         }
@@ -162,14 +160,14 @@ impl AttitudeFilter {
     /// rotated into the body frame: `P_tt = C' diag(s_t^2, s_t^2, s_y^2) C`), bias
     /// `initial_bias_std` per axis, no correlation.
     fn initial_covariance(&self, q: &Quat, tilt_var: f64, yaw_var: f64) -> Mat6 {
-        let c = quat::to_dcm(q);
+        let c = math::to_dcm(q);
         let dvar = [tilt_var, tilt_var, yaw_var];
-        let mut p = linalg::ZERO6;
+        let mut p = Mat6::zeros();
         for i in 0..3 {
             for j in 0..3 {
-                p[i][j] = (0..3).map(|k| c[k][i] * dvar[k] * c[k][j]).sum();
+                p[(i, j)] = (0..3).map(|k| c[k][i] * dvar[k] * c[k][j]).sum();
             }
-            p[i + 3][i + 3] = self.d.bias_var;
+            p[(i + 3, i + 3)] = self.d.bias_var;
         }
         p
     }
@@ -195,7 +193,7 @@ impl AttitudeFilter {
         for i in 0..6 {
             for j in 0..6 {
                 if i < 3 || j < 3 {
-                    self.p[i][j] = p0[i][j];
+                    self.p[(i, j)] = p0[(i, j)];
                 }
             }
         }
@@ -210,7 +208,7 @@ impl AttitudeFilter {
     /// Sets the attitude (body -> ENU, normalised) with the initial attitude covariance;
     /// the bias estimate and its covariance are kept.
     pub fn set_attitude(&mut self, q: Quat) -> Result<(), AttitudeError> {
-        let q = quat::qnormalize(&q).ok_or(AttitudeError::InvalidQuaternion {
+        let q = math::qnormalize(&q).ok_or(AttitudeError::InvalidQuaternion {
             what: "q",
             value: q,
         })?;
@@ -220,7 +218,7 @@ impl AttitudeFilter {
 
     /// `m_cal = S (m_raw - h)`.
     pub(super) fn calibrate(&self, raw: &Vec3) -> Vec3 {
-        quat::mat_vec(&self.d.soft_iron, &quat::sub(raw, &self.d.hard_iron))
+        math::mat_vec(&self.d.soft_iron, &math::sub(raw, &self.d.hard_iron))
     }
 
     /// TRIAD from an accelerometer mean (m/s^2) and a raw magnetometer mean (uT), both
@@ -238,15 +236,15 @@ impl AttitudeFilter {
     /// The calibrated field `m` against its reference: norm, and dip against the vertical
     /// `a` (`raw`: for the error message).
     fn check_field(&self, a: &Vec3, m: &Vec3, raw: &Vec3) -> Result<(), AttitudeError> {
-        let n = quat::norm(m);
-        if !(quat::is_finite(m) && n > 0.0) {
+        let n = math::norm(m);
+        if !(math::is_finite(m) && n > 0.0) {
             return Err(AttitudeError::InvalidVector {
                 what: "mag",
                 value: *raw,
             });
         }
-        let a_hat = quat::scale(a, 1.0 / quat::norm(a));
-        let dip = (-quat::dot(m, &a_hat) / n).clamp(-1.0, 1.0).asin();
+        let a_hat = math::scale(a, 1.0 / math::norm(a));
+        let dip = (-math::dot(m, &a_hat) / n).clamp(-1.0, 1.0).asin();
         if (n - self.d.r_m_norm).abs() >= self.d.mag_gate
             || (dip - self.d.dip_rad).abs() >= self.d.dip_gate_rad
         {
@@ -271,8 +269,8 @@ impl AttitudeFilter {
     }
 
     fn check_at_rest(&self, a: &Vec3) -> Result<(), AttitudeError> {
-        let n = quat::norm(a);
-        if !(quat::is_finite(a) && n > 0.0) {
+        let n = math::norm(a);
+        if !(math::is_finite(a) && n > 0.0) {
             return Err(AttitudeError::InvalidVector {
                 what: "accel",
                 value: *a,
@@ -310,7 +308,7 @@ impl AttitudeFilter {
     /// (skipped: `dt` not finite or <= 0, or a rate not finite) or `NOT_INITIALISED`.
     pub fn predict(&mut self, dt: f64, omega_vg: Vec3) -> AttitudeFlags {
         self.flags.0 &= !AttitudeFlags::GYRO_INVALID.0;
-        if !(dt.is_finite() && dt > 0.0 && quat::is_finite(&omega_vg)) {
+        if !(dt.is_finite() && dt > 0.0 && math::is_finite(&omega_vg)) {
             self.flags |= AttitudeFlags::GYRO_INVALID;
             self.counters.gyro_invalid += 1;
             return AttitudeFlags::GYRO_INVALID;
@@ -318,17 +316,17 @@ impl AttitudeFilter {
         if !self.initialised {
             return AttitudeFlags::NOT_INITIALISED;
         }
-        let u = quat::sub(&omega_vg, &self.b);
+        let u = math::sub(&omega_vg, &self.b);
         self.rate = u;
-        let phi = quat::scale(&u, dt);
+        let phi = math::scale(&u, dt);
         self.accel_stats.transport(&phi);
         self.last_dt = dt;
-        let dq = quat::qexp(&phi);
-        if let Some(q) = quat::qnormalize(&quat::qmul(&self.q, &dq)) {
+        let dq = math::qexp(&phi);
+        if let Some(q) = math::qnormalize(&math::qmul(&self.q, &dq)) {
             self.q = q;
         }
         let f = transition(&u, dt);
-        let mut p = linalg::mul6_t(&linalg::mul6(&f, &self.p), &f);
+        let mut p = f * self.p * f.transpose();
         let (n2, k2) = (self.d.n2, self.d.k2);
         let (qtt, qtb, qbb) = (
             n2 * dt + k2 * dt * dt * dt / 3.0,
@@ -336,13 +334,12 @@ impl AttitudeFilter {
             k2 * dt,
         );
         for i in 0..3 {
-            p[i][i] += qtt;
-            p[i][i + 3] += qtb;
-            p[i + 3][i] += qtb;
-            p[i + 3][i + 3] += qbb;
+            p[(i, i)] += qtt;
+            p[(i, i + 3)] += qtb;
+            p[(i + 3, i)] += qtb;
+            p[(i + 3, i + 3)] += qbb;
         }
-        linalg::symmetrize(&mut p);
-        self.p = p;
+        self.p = symmetrized(&p);
         self.since_accel_s += dt;
         self.since_mag_s += dt;
         self.counters.predictions += 1;
@@ -417,17 +414,17 @@ impl AttitudeFilter {
 
     fn average(&mut self, dt: f64, omega: &Vec3, accel: Option<&Vec3>, mag: Option<&Vec3>) {
         let dt_ok = dt.is_finite() && dt > 0.0;
-        if dt_ok && quat::is_finite(omega) {
-            let phi = quat::scale(&quat::sub(omega, &self.b), dt);
+        if dt_ok && math::is_finite(omega) {
+            let phi = math::scale(&math::sub(omega, &self.b), dt);
             self.accel_stats.transport(&phi);
             self.mag_stats.transport(&phi);
         }
         let (step_dt, tau) = (if dt_ok { dt } else { 0.0 }, self.d.accel_tau_s);
-        if let Some(a) = accel.filter(|a| quat::is_finite(a) && quat::norm(a) > 0.0) {
+        if let Some(a) = accel.filter(|a| math::is_finite(a) && math::norm(a) > 0.0) {
             self.accel_stats
                 .add(a, step_dt, tau, self.d.accel_chi2, self.d.accel_var);
         }
-        if let Some(m) = mag.filter(|m| quat::is_finite(m)) {
+        if let Some(m) = mag.filter(|m| math::is_finite(m)) {
             let m = self.calibrate(m);
             self.mag_stats
                 .add(&m, step_dt, tau, self.d.accel_chi2, self.d.mag_var);
@@ -445,8 +442,8 @@ impl AttitudeFilter {
             self.accel_stats.reset();
             self.mag_stats.reset();
             self.avg_t_s = 0.0;
-        } else if quat::is_finite(omega) {
-            self.rate = quat::sub(omega, &self.b);
+        } else if math::is_finite(omega) {
+            self.rate = math::sub(omega, &self.b);
         }
     }
 
@@ -468,12 +465,12 @@ impl AttitudeFilter {
 
     fn initialise_from_averages(&mut self) -> Result<(), AttitudeError> {
         if self.accel_stats.n == 0 {
-            let q = self.d.q0.unwrap_or(quat::IDENTITY_Q);
+            let q = self.d.q0.unwrap_or(math::IDENTITY_Q);
             self.start_with(q, UNKNOWN_ANGLE_VAR, UNKNOWN_ANGLE_VAR, false, false);
             return Ok(());
         }
         let a = self.accel_stats.mean;
-        let n = quat::norm(&a);
+        let n = math::norm(&a);
         let g = self.d.gravity;
         if !(n.is_finite() && n > 0.5 * g && n < 1.5 * g) {
             return Err(AttitudeError::AccelNotAtRest {
@@ -504,7 +501,7 @@ impl AttitudeFilter {
 
     /// The current state as an [`AttitudeOutput`].
     pub fn output(&self) -> AttitudeOutput {
-        let (roll, pitch, yaw) = quat::to_euler_zyx(&self.q);
+        let (roll, pitch, yaw) = math::to_euler_zyx(&self.q);
         let mut flags = self.flags;
         if !self.initialised {
             flags |= AttitudeFlags::NOT_INITIALISED;
@@ -528,7 +525,7 @@ impl AttitudeFilter {
             yaw_rad: yaw,
             rate_rad_s: self.rate,
             bias_rad_s: self.b,
-            covariance_diagonal: std::array::from_fn(|i| self.p[i][i]),
+            covariance_diagonal: std::array::from_fn(|i| self.p[(i, i)]),
             flags,
             counters: self.counters,
             initialised: self.initialised,
@@ -558,12 +555,8 @@ impl AttitudeFilter {
     /// Attitude error covariance about the navigation axes (E, N, U), rad^2:
     /// `C P_tt C'` (the error `C dtheta` applied on the left, `q = Exp(C dtheta) (x) q_hat`).
     pub fn attitude_covariance_nav(&self) -> Mat3 {
-        let c = quat::to_dcm(&self.q);
-        let mut ptt = [[0.0; 3]; 3];
-        for (i, row) in ptt.iter_mut().enumerate() {
-            row.copy_from_slice(&self.p[i][..3]);
-        }
-        quat::mat_mul(&quat::mat_mul(&c, &ptt), &quat::transpose(&c))
+        let c = math::na_mat(&math::to_dcm(&self.q));
+        math::from_na_mat(&(c * self.p.fixed_view::<3, 3>(0, 0) * c.transpose()))
     }
 
     pub fn flags(&self) -> AttitudeFlags {

@@ -2,13 +2,13 @@
 //! against the nonlinear functions they linearise.
 
 use super::filter::{right_jacobian, transition};
-use super::quat::{self, Quat, Vec3};
 use super::update::{heading_h, heading_innovation, vector_h};
+use crate::estimation::math::{self, Quat, Vec3};
 
 const EPS: f64 = 1e-6;
 
 fn q_hat() -> Quat {
-    quat::from_euler_zyx(0.4, -0.7, 2.1)
+    math::from_euler_zyx(0.4, -0.7, 2.1)
 }
 
 /// The error after one step of the truth started from `q_hat (x) Exp(dtheta)`,
@@ -17,13 +17,13 @@ fn q_hat() -> Quat {
 fn propagated_error(x: &[f64; 6], b_hat: &Vec3, omega: &Vec3, dt: f64) -> [f64; 6] {
     let q = q_hat();
     let (dtheta, db) = ([x[0], x[1], x[2]], [x[3], x[4], x[5]]);
-    let q_true = quat::qmul(&q, &quat::qexp(&dtheta));
-    let b_true = quat::add(b_hat, &db);
-    let u_true = quat::sub(omega, &b_true);
-    let u_hat = quat::sub(omega, b_hat);
-    let q_true1 = quat::qmul(&q_true, &quat::qexp(&quat::scale(&u_true, dt)));
-    let q_hat1 = quat::qmul(&q, &quat::qexp(&quat::scale(&u_hat, dt)));
-    let e = quat::qlog(&quat::qmul(&quat::qconj(&q_hat1), &q_true1));
+    let q_true = math::qmul(&q, &math::qexp(&dtheta));
+    let b_true = math::add(b_hat, &db);
+    let u_true = math::sub(omega, &b_true);
+    let u_hat = math::sub(omega, b_hat);
+    let q_true1 = math::qmul(&q_true, &math::qexp(&math::scale(&u_true, dt)));
+    let q_hat1 = math::qmul(&q, &math::qexp(&math::scale(&u_hat, dt)));
+    let e = math::qlog(&math::qmul(&math::qconj(&q_hat1), &q_true1));
     [e[0], e[1], e[2], db[0], db[1], db[2]]
 }
 
@@ -36,7 +36,7 @@ fn transition_matches_the_finite_difference_of_the_propagation() {
         ([0.01, 0.02, -0.03], 0.005),
         ([0.0, 0.0, 0.0], 0.01),
     ] {
-        let u = quat::sub(&omega, &b_hat);
+        let u = math::sub(&omega, &b_hat);
         let f = transition(&u, dt);
         for j in 0..6 {
             let (mut xp, mut xm) = ([0.0; 6], [0.0; 6]);
@@ -47,20 +47,20 @@ fn transition_matches_the_finite_difference_of_the_propagation() {
             for i in 0..6 {
                 let num = (ep[i] - em[i]) / (2.0 * EPS);
                 assert!(
-                    (num - f[i][j]).abs() < 1e-8,
+                    (num - f[(i, j)]).abs() < 1e-8,
                     "Phi[{i}][{j}] = {} vs numerical {num} (omega {omega:?}, dt {dt})",
-                    f[i][j]
+                    f[(i, j)]
                 );
             }
         }
     }
     // The first-order form I - [u x] dt is off by ~|u dt|^2 / 2 here: the test can tell.
-    let u = quat::sub(&[0.3, -1.2, 2.5], &b_hat);
+    let u = math::sub(&[0.3, -1.2, 2.5], &b_hat);
     let f = transition(&u, 0.1);
-    let s = quat::skew(&u);
+    let s = math::skew(&u);
     let worst = (0..3)
         .flat_map(|i| (0..3).map(move |j| (i, j)))
-        .map(|(i, j)| (f[i][j] - (f64::from(u8::from(i == j)) - s[i][j] * 0.1)).abs())
+        .map(|(i, j)| (f[(i, j)] - (f64::from(u8::from(i == j)) - s[i][j] * 0.1)).abs())
         .fold(0.0, f64::max);
     assert!(worst > 1e-3, "{worst}");
 }
@@ -70,8 +70,8 @@ fn vector_h_matches_the_finite_difference_of_the_measurement() {
     let q = q_hat();
     for r in [[0.0, 0.0, 9.81], [3.0, 21.0, -44.0]] {
         let y = |dtheta: &Vec3| {
-            let c = quat::to_dcm(&quat::qmul(&q, &quat::qexp(dtheta)));
-            quat::mat_t_vec(&c, &r)
+            let c = math::to_dcm(&math::qmul(&q, &math::qexp(dtheta)));
+            math::mat_t_vec(&c, &r)
         };
         let y_hat = y(&[0.0; 3]);
         let h = vector_h(&y_hat);
@@ -99,7 +99,7 @@ fn vector_h_matches_the_finite_difference_of_the_measurement() {
 #[test]
 fn heading_h_matches_the_finite_difference_of_the_heading_innovation() {
     let q = q_hat();
-    let c_hat = quat::to_dcm(&q);
+    let c_hat = math::to_dcm(&q);
     // Dip 60 deg and 20 deg, declination 10 deg.
     for dip in [60.0f64, 20.0] {
         let (i, d) = (dip.to_radians(), 10f64.to_radians());
@@ -110,8 +110,8 @@ fn heading_h_matches_the_finite_difference_of_the_heading_innovation() {
         ];
         // The measured field when the truth is q_hat (x) Exp(dtheta).
         let z = |dtheta: &Vec3| {
-            let c = quat::to_dcm(&quat::qmul(&q, &quat::qexp(dtheta)));
-            heading_innovation(&c_hat, &quat::mat_t_vec(&c, &r), &r)
+            let c = math::to_dcm(&math::qmul(&q, &math::qexp(dtheta)));
+            heading_innovation(&c_hat, &math::mat_t_vec(&c, &r), &r)
         };
         assert!(z(&[0.0; 3]).abs() < 1e-14);
         let h = heading_h(&c_hat, &r);
@@ -125,7 +125,7 @@ fn heading_h_matches_the_finite_difference_of_the_heading_innovation() {
         }
         // A rotation about Up by a is seen as z = a exactly.
         let up = c_hat[2];
-        assert!((z(&quat::scale(&up, 0.3)) - 0.3).abs() < 1e-12);
+        assert!((z(&math::scale(&up, 0.3)) - 0.3).abs() < 1e-12);
     }
 }
 
@@ -135,8 +135,8 @@ fn reset_jacobian_is_the_right_jacobian_to_first_order() {
     let a = [0.012, -0.008, 0.02];
     let jr = right_jacobian(&a);
     let g = {
-        let s = quat::skew(&a);
-        let mut g = quat::I3;
+        let s = math::skew(&a);
+        let mut g = math::I3;
         for i in 0..3 {
             for j in 0..3 {
                 g[i][j] -= 0.5 * s[i][j];
@@ -148,9 +148,9 @@ fn reset_jacobian_is_the_right_jacobian_to_first_order() {
         let f = |e: f64| {
             let mut v = a;
             v[j] += e;
-            quat::qlog(&quat::qmul(
-                &quat::qexp(&quat::scale(&a, -1.0)),
-                &quat::qexp(&v),
+            math::qlog(&math::qmul(
+                &math::qexp(&math::scale(&a, -1.0)),
+                &math::qexp(&v),
             ))
         };
         let (p, m) = (f(EPS), f(-EPS));
@@ -158,7 +158,7 @@ fn reset_jacobian_is_the_right_jacobian_to_first_order() {
             let num = (p[i] - m[i]) / (2.0 * EPS);
             assert!((num - jr[i][j]).abs() < 1e-9, "J_r[{i}][{j}]");
             // G = I - [a/2 x] drops the |a|^2 / 6 term.
-            assert!((num - g[i][j]).abs() < quat::dot(&a, &a) / 6.0 + 1e-9);
+            assert!((num - g[i][j]).abs() < math::dot(&a, &a) / 6.0 + 1e-9);
         }
     }
 }

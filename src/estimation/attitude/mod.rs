@@ -26,8 +26,9 @@
 //!   `update.rs`;
 //! - the accelerometer's online noise estimate and the transported averages: `adapt.rs`;
 //! - TRIAD initialisation: `triad.rs`; settings and errors: `settings.rs`; outputs and
-//!   flags: `output.rs`; quaternion helpers (independent of the simulator's): `quat.rs`;
-//!   6x6 algebra: `linalg.rs`; chi-square quantiles: `stats.rs`.
+//!   flags: `output.rs`; quaternion and vector helpers: `estimation/math.rs` (nalgebra, shared with the simulator);
+//!   6x6 algebra: nalgebra's `Matrix6`, `SMatrix` and `Cholesky` (on the stack); the gates' chi-square quantiles are
+//!   [`crate::estimation::allan::chi2_quantile`].
 //!
 //! # Vibrating platforms: the accelerometer's noise is measured, not assumed
 //!
@@ -79,19 +80,15 @@
 
 mod adapt;
 mod filter;
-mod linalg;
 mod output;
-pub mod quat;
+
 mod settings;
-mod stats;
 mod triad;
 mod update;
 
-pub use filter::{AttitudeFilter, UNAIDED_AFTER_S, UNKNOWN_ANGLE_VAR};
-pub use linalg::Mat6;
+pub use filter::{AttitudeFilter, Mat6, UNAIDED_AFTER_S, UNKNOWN_ANGLE_VAR};
 pub use output::{AttitudeCounters, AttitudeFlags, AttitudeOutput, UpdateOutcome};
 pub use settings::{AttitudeError, AttitudeSettings, InitialAttitude, TRIAD_MIN_ANGLE_DEG};
-pub use stats::chi2_quantile;
 
 #[cfg(test)]
 mod jacobian_tests;

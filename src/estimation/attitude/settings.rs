@@ -12,8 +12,8 @@
 //! Magnetometer calibration, applied to every raw reading: `m_cal = S (m_raw - h)` with the
 //! hard-iron offset `h` (uT) and the soft-iron matrix `S` (dimensionless).
 
-use super::quat::{self, Mat3, Quat, Vec3};
-use super::stats::chi2_quantile;
+use crate::estimation::allan::chi2_quantile;
+use crate::estimation::math::{self, Mat3, Quat, Vec3};
 use crate::estimation::units::{
     DEG, DEG_PER_H, DEG_PER_H_PER_SQRT_H, DEG_PER_SQRT_H, STANDARD_GRAVITY,
 };
@@ -148,7 +148,7 @@ impl AttitudeSettings {
         mag_dip_deg: 60.0,
         mag_declination_deg: 0.0,
         mag_hard_iron_ut: [0.0; 3],
-        mag_soft_iron: quat::I3,
+        mag_soft_iron: math::I3,
         recovery_timeout_s: 15.0,
         initial_attitude: InitialAttitude::Triad { averaging_s: 1.0 },
     };
@@ -250,10 +250,6 @@ fn probability(field: &'static str, v: f64) -> Result<f64, AttitudeError> {
     check(field, v > 0.0 && v < 1.0, v, "in (0, 1)")
 }
 
-fn det(m: &Mat3) -> f64 {
-    quat::dot(&m[0], &quat::cross(&m[1], &m[2]))
-}
-
 impl AttitudeSettings {
     pub(super) fn derive(&self) -> Result<Derived, AttitudeError> {
         let n = non_negative(
@@ -299,7 +295,7 @@ impl AttitudeSettings {
         for v in self.mag_soft_iron.iter().flatten() {
             check("mag_soft_iron", true, *v, "finite")?;
         }
-        let d = det(&self.mag_soft_iron);
+        let d = math::det(&self.mag_soft_iron);
         check(
             "mag_soft_iron",
             d.abs() > 1e-9,
@@ -312,7 +308,7 @@ impl AttitudeSettings {
                 None,
                 non_negative("initial_attitude.averaging_s", averaging_s)?,
             ),
-            InitialAttitude::Quaternion { q } => match quat::qnormalize(&q) {
+            InitialAttitude::Quaternion { q } => match math::qnormalize(&q) {
                 Some(q) => (Some(q), 0.0),
                 None => {
                     return Err(AttitudeError::InvalidQuaternion {
@@ -332,14 +328,14 @@ impl AttitudeSettings {
             yaw_var: yaw * yaw,
             accel_var: sa * sa,
             accel_gate: ga,
-            accel_chi2: chi2_quantile(pa, 3),
-            accel_norm_sigmas: chi2_quantile(pa, 1).sqrt(),
+            accel_chi2: chi2_quantile(pa, 3.0),
+            accel_norm_sigmas: chi2_quantile(pa, 1.0).sqrt(),
             accel_tau_s: tau_a,
             mag_var: sm * sm,
             mag_gate: gm,
             dip_gate_rad: gd,
-            mag_chi2_1: chi2_quantile(pm, 1),
-            mag_chi2_3: chi2_quantile(pm, 3),
+            mag_chi2_1: chi2_quantile(pm, 1.0),
+            mag_chi2_3: chi2_quantile(pm, 3.0),
             gravity: g,
             r_a: [0.0, 0.0, g],
             r_m: [h * decl.sin(), h * decl.cos(), -f * dip.sin()],

@@ -15,14 +15,14 @@
 //! `roll = atan2(a_y, a_z)`, `pitch = atan2(-a_x, sqrt(a_y^2 + a_z^2))`, since
 //! `a = C' [0, 0, g] = g [-sin(pitch), cos(pitch) sin(roll), cos(pitch) cos(roll)]`.
 
-use super::quat::{self, Mat3, Quat, Vec3};
 use super::settings::{AttitudeError, TRIAD_MIN_ANGLE_DEG};
+use crate::estimation::math::{self, Mat3, Quat, Vec3};
 use crate::estimation::units::DEG;
 
 fn unit(v: &Vec3, what: &'static str) -> Result<Vec3, AttitudeError> {
-    let n = quat::norm(v);
-    if quat::is_finite(v) && n > 0.0 && n.is_finite() {
-        Ok(quat::scale(v, 1.0 / n))
+    let n = math::norm(v);
+    if math::is_finite(v) && n > 0.0 && n.is_finite() {
+        Ok(math::scale(v, 1.0 / n))
     } else {
         Err(AttitudeError::InvalidVector { what, value: *v })
     }
@@ -30,17 +30,17 @@ fn unit(v: &Vec3, what: &'static str) -> Result<Vec3, AttitudeError> {
 
 /// Columns `t1, t2, t3` of the triad of `(a, m)` (both unit), as a matrix.
 fn frame(a: &Vec3, m: &Vec3) -> Result<Mat3, AttitudeError> {
-    let c = quat::cross(a, m);
-    let s = quat::norm(&c);
-    let angle_deg = s.atan2(quat::dot(a, m)) / DEG;
+    let c = math::cross(a, m);
+    let s = math::norm(&c);
+    let angle_deg = s.atan2(math::dot(a, m)) / DEG;
     if s < (TRIAD_MIN_ANGLE_DEG * DEG).sin() {
         return Err(AttitudeError::DegenerateTriad {
             angle_deg,
             min_deg: TRIAD_MIN_ANGLE_DEG,
         });
     }
-    let t2 = quat::scale(&c, 1.0 / s);
-    let t3 = quat::cross(a, &t2);
+    let t2 = math::scale(&c, 1.0 / s);
+    let t3 = math::cross(a, &t2);
     Ok([
         [a[0], t2[0], t3[0]],
         [a[1], t2[1], t3[1]],
@@ -56,7 +56,7 @@ pub fn triad(accel: &Vec3, mag: &Vec3, r_a: &Vec3, r_m: &Vec3) -> Result<Quat, A
         &unit(r_a, "reference gravity")?,
         &unit(r_m, "reference field")?,
     )?;
-    Ok(quat::from_dcm(&quat::mat_mul(&tn, &quat::transpose(&tb))))
+    Ok(math::from_dcm(&math::mat_mul(&tn, &math::transpose(&tb))))
 }
 
 /// Roll and pitch from gravity alone, yaw 0.
@@ -64,7 +64,7 @@ pub fn tilt_only(accel: &Vec3) -> Result<Quat, AttitudeError> {
     let a = unit(accel, "accel")?;
     let roll = a[1].atan2(a[2]);
     let pitch = (-a[0]).atan2((a[1] * a[1] + a[2] * a[2]).sqrt());
-    Ok(quat::from_euler_zyx(roll, pitch, 0.0))
+    Ok(math::from_euler_zyx(roll, pitch, 0.0))
 }
 
 #[cfg(test)]
@@ -88,10 +88,10 @@ mod tests {
                 (30.0, 89.9, 10.0),
                 (5.0, -89.99, -179.0),
             ] {
-                let q = quat::from_euler_zyx(r * DEG, p * DEG, y * DEG);
-                let c = quat::to_dcm(&q);
-                let a = quat::mat_t_vec(&c, &r_a);
-                let m = quat::mat_t_vec(&c, &r_m);
+                let q = math::from_euler_zyx(r * DEG, p * DEG, y * DEG);
+                let c = math::to_dcm(&q);
+                let a = math::mat_t_vec(&c, &r_a);
+                let m = math::mat_t_vec(&c, &r_m);
                 let est = triad(&a, &m, &r_a, &r_m).unwrap();
                 let dot: f64 = (0..4).map(|k| est[k] * q[k]).sum();
                 // Angle between the two attitudes, 2 acos(|q_1 . q_2|), below 1e-6 rad.
@@ -128,9 +128,9 @@ mod tests {
 
     #[test]
     fn tilt_only_matches_hand_angles() {
-        let q = quat::from_euler_zyx(20.0 * DEG, -35.0 * DEG, 70.0 * DEG);
-        let a = quat::mat_t_vec(&quat::to_dcm(&q), &[0.0, 0.0, 9.81]);
-        let (r, p, y) = quat::to_euler_zyx(&tilt_only(&a).unwrap());
+        let q = math::from_euler_zyx(20.0 * DEG, -35.0 * DEG, 70.0 * DEG);
+        let a = math::mat_t_vec(&math::to_dcm(&q), &[0.0, 0.0, 9.81]);
+        let (r, p, y) = math::to_euler_zyx(&tilt_only(&a).unwrap());
         assert!((r - 20.0 * DEG).abs() < 1e-12 && (p + 35.0 * DEG).abs() < 1e-12);
         assert!(y.abs() < 1e-12);
     }

@@ -46,10 +46,11 @@
 // Matrix code indexed as the equations are written (P[i][j], K[i][m] H[m][j]).
 #![allow(clippy::needless_range_loop)]
 
+use super::filter::{symmetrized, Mat6};
 use super::filter::{AttitudeFilter, TIME_TOLERANCE_S};
-use super::linalg::{self, Mat6};
 use super::output::{AttitudeFlags, UpdateOutcome};
-use super::quat::{self, Mat3, Vec3};
+use crate::estimation::math::{self, Mat3, Vec3};
+use nalgebra::{Cholesky, SMatrix, SVector};
 
 /// Why [`AttitudeFilter::correct`] did not correct.
 enum Refused {
@@ -81,8 +82,8 @@ impl AttitudeFilter {
         if !self.initialised {
             return UpdateOutcome::NotInitialised;
         }
-        let n = quat::norm(&y_a);
-        if !(quat::is_finite(&y_a) && n > 0.0 && n.is_finite()) {
+        let n = math::norm(&y_a);
+        if !(math::is_finite(&y_a) && n > 0.0 && n.is_finite()) {
             return self.reject_accel(AttitudeFlags::ACCEL_INVALID, None);
         }
         let (r_s, r_d) = self.accel_noise_vars();
@@ -102,13 +103,13 @@ impl AttitudeFilter {
         if adaptive {
             let st = &self.accel_stats;
             let mean_std = (st.w2 * r_d).sqrt();
-            if (quat::norm(&st.mean) - g).abs() >= self.d.accel_gate + 3.0 * mean_std {
+            if (math::norm(&st.mean) - g).abs() >= self.d.accel_gate + 3.0 * mean_std {
                 return self.reject_accel(AttitudeFlags::ACCEL_REJECTED_SUSTAINED, None);
             }
         }
-        let c = quat::to_dcm(&self.q);
-        let y_hat = quat::mat_t_vec(&c, &self.d.r_a);
-        let nu = quat::sub(&y_a, &y_hat);
+        let c = math::to_dcm(&self.q);
+        let y_hat = math::mat_t_vec(&c, &self.d.r_a);
+        let nu = math::sub(&y_a, &y_hat);
         let h = vector_h(&y_hat);
         let result = self.correct_split(&nu, &h, &diag3(r_s), &diag3(r_d), self.d.accel_chi2);
         match result {
@@ -143,19 +144,19 @@ impl AttitudeFilter {
         if !self.initialised {
             return UpdateOutcome::NotInitialised;
         }
-        if !quat::is_finite(&y_m) {
+        if !math::is_finite(&y_m) {
             return self.reject_mag(AttitudeFlags::MAG_INVALID, None);
         }
         let m = self.calibrate(&y_m);
-        let n = quat::norm(&m);
+        let n = math::norm(&m);
         if !(n > 0.0 && n.is_finite()) {
             return self.reject_mag(AttitudeFlags::MAG_INVALID, None);
         }
         if (n - self.d.r_m_norm).abs() >= self.d.mag_gate {
             return self.reject_mag(AttitudeFlags::MAG_REJECTED_NORM, None);
         }
-        let c = quat::to_dcm(&self.q);
-        let v = quat::mat_vec(&c, &m);
+        let c = math::to_dcm(&self.q);
+        let v = math::mat_vec(&c, &m);
         let vh = v[0].hypot(v[1]);
         let dip = (-v[2]).atan2(vh);
         if (dip - self.d.dip_rad).abs() >= self.d.dip_gate_rad {
@@ -173,8 +174,8 @@ impl AttitudeFilter {
             let rr = [[self.d.mag_var / rh2]];
             self.correct(&[z], &h, &rr, self.d.mag_chi2_1, Some(up))
         } else {
-            let y_hat = quat::mat_t_vec(&c, &r);
-            let nu = quat::sub(&m, &y_hat);
+            let y_hat = math::mat_t_vec(&c, &r);
+            let nu = math::sub(&m, &y_hat);
             let rr = diag3(self.d.mag_var);
             self.correct(&nu, &vector_h(&y_hat), &rr, self.d.mag_chi2_3, None)
         };
@@ -266,71 +267,38 @@ impl AttitudeFilter {
         chi2: f64,
         up: Option<Vec3>,
     ) -> Result<f64, Refused> {
-        let p = &self.p;
+        let nu = SVector::<f64, M>::from(*nu);
+        let h = SMatrix::<f64, M, 6>::from_fn(|i, j| h[i][j]);
+        let na_r = |r: &[[f64; M]; M]| SMatrix::<f64, M, M>::from_fn(|i, j| r[i][j]);
         // P H' (6 x M) and S = H P H' + R.
-        let mut pht = [[0.0; M]; 6];
-        for (i, row) in pht.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..6).map(|k| p[i][k] * h[j][k]).sum();
-            }
-        }
-        let mut hph = [[0.0; M]; M];
-        for a in 0..M {
-            for b in 0..M {
-                hph[a][b] = (0..6).map(|k| h[a][k] * pht[k][b]).sum::<f64>();
-            }
-        }
-        let plus = |r: &[[f64; M]; M]| -> [[f64; M]; M] {
-            std::array::from_fn(|a| std::array::from_fn(|b| hph[a][b] + r[a][b]))
-        };
-        let l = linalg::cholesky(&plus(r_gate)).ok_or(Refused::Singular)?;
-        let w = linalg::chol_solve(&l, nu);
-        let nis: f64 = (0..M).map(|a| nu[a] * w[a]).sum();
+        let pht = self.p * h.transpose();
+        let hph = h * pht;
+        let chol = Cholesky::new(hph + na_r(r_gate)).ok_or(Refused::Singular)?;
+        let nis = nu.dot(&chol.solve(&nu));
         if !nis.is_finite() {
             return Err(Refused::Singular);
         }
         if nis > chi2 {
             return Err(Refused::Gate(nis));
         }
-        let l = if r == r_gate {
-            l
+        let chol = if r == r_gate {
+            chol
         } else {
-            linalg::cholesky(&plus(r)).ok_or(Refused::Singular)?
+            Cholesky::new(hph + na_r(r)).ok_or(Refused::Singular)?
         };
-        // K = P H' S^-1, row by row (S symmetric).
-        let mut k = [[0.0; M]; 6];
-        for i in 0..6 {
-            k[i] = linalg::chol_solve(&l, &pht[i]);
-        }
+        // K = P H' S^-1 = (S^-1 H P)' (S and P symmetric).
+        let mut k = chol.solve(&pht.transpose()).transpose();
         if let Some(c) = up {
+            let c = math::na_vec(&c);
             for j in 0..M {
-                let along = c[0] * k[0][j] + c[1] * k[1][j] + c[2] * k[2][j];
-                for i in 0..3 {
-                    k[i][j] = c[i] * along;
-                }
+                let along = c.dot(&k.fixed_view::<3, 1>(0, j));
+                k.fixed_view_mut::<3, 1>(0, j).copy_from(&(c * along));
             }
         }
-        let dx: [f64; 6] = std::array::from_fn(|i| (0..M).map(|j| k[i][j] * nu[j]).sum());
+        let dx: [f64; 6] = (k * nu).into();
         // Joseph form.
-        let mut a = linalg::identity6();
-        for i in 0..6 {
-            for j in 0..6 {
-                a[i][j] -= (0..M).map(|m| k[i][m] * h[m][j]).sum::<f64>();
-            }
-        }
-        let mut pn = linalg::mul6_t(&linalg::mul6(&a, p), &a);
-        for i in 0..6 {
-            for j in 0..6 {
-                let mut v = 0.0;
-                for x in 0..M {
-                    for y in 0..M {
-                        v += k[i][x] * r[x][y] * k[j][y];
-                    }
-                }
-                pn[i][j] += v;
-            }
-        }
-        self.p = pn;
+        let a = Mat6::identity() - k * h;
+        self.p = a * self.p * a.transpose() + k * na_r(r) * k.transpose();
         self.inject(&dx);
         Ok(nis)
     }
@@ -338,7 +306,7 @@ impl AttitudeFilter {
     /// `q_hat <- q_hat (x) Exp(dtheta)`, `b_hat <- b_hat + db`, `P <- G P G'`.
     fn inject(&mut self, dx: &[f64; 6]) {
         let dtheta = [dx[0], dx[1], dx[2]];
-        if let Some(q) = quat::qnormalize(&quat::qmul(&self.q, &quat::qexp(&dtheta))) {
+        if let Some(q) = math::qnormalize(&math::qmul(&self.q, &math::qexp(&dtheta))) {
             self.q = q;
         }
         for a in 0..3 {
@@ -349,12 +317,12 @@ impl AttitudeFilter {
 
     /// Realigns the tilt to the measured vertical; returns the rotation angle (rad).
     fn recover_tilt(&mut self, y_a: &Vec3, y_hat: &Vec3) -> f64 {
-        let a = quat::scale(y_a, 1.0 / quat::norm(y_a));
-        let e = quat::scale(y_hat, 1.0 / quat::norm(y_hat));
+        let a = math::scale(y_a, 1.0 / math::norm(y_a));
+        let e = math::scale(y_hat, 1.0 / math::norm(y_hat));
         // Rotation R(phi) with R(phi) a = e: the new y_hat = R(phi)' e = a.
-        let mut axis = quat::cross(&a, &e);
-        let s = quat::norm(&axis);
-        let angle = s.atan2(quat::dot(&a, &e));
+        let mut axis = math::cross(&a, &e);
+        let s = math::norm(&axis);
+        let angle = s.atan2(math::dot(&a, &e));
         if s < 1e-12 {
             if angle < 1e-6 {
                 return 0.0;
@@ -365,17 +333,17 @@ impl AttitudeFilter {
             } else {
                 [0.0, 1.0, 0.0]
             };
-            axis = quat::cross(&a, &t);
+            axis = math::cross(&a, &t);
         }
-        let axis = quat::scale(&axis, 1.0 / quat::norm(&axis));
-        self.inject_rotation(&quat::scale(&axis, angle));
+        let axis = math::scale(&axis, 1.0 / math::norm(&axis));
+        self.inject_rotation(&math::scale(&axis, angle));
         self.reinit_nav_axes([true, true, false], self.d.tilt_var);
         angle
     }
 
     /// Realigns yaw by `z` (rad) about Up (`up`: Up in body axes).
     fn recover_yaw(&mut self, z: f64, up: &Vec3) {
-        self.inject_rotation(&quat::scale(up, z));
+        self.inject_rotation(&math::scale(up, z));
         self.reinit_nav_axes([false, false, true], self.d.yaw_var);
     }
 
@@ -384,24 +352,17 @@ impl AttitudeFilter {
     /// variance set to `var` (rad^2), then `P = T' P_n T`. Zeroing a row and column of a PSD
     /// matrix keeps it PSD.
     fn reinit_nav_axes(&mut self, axes: [bool; 3], var: f64) {
-        let c = quat::to_dcm(&self.q);
-        let mut t = linalg::identity6();
-        for i in 0..3 {
-            t[i][..3].copy_from_slice(&c[i]);
-        }
-        let mut pn = linalg::mul6_t(&linalg::mul6(&t, &self.p), &t);
+        let mut t = Mat6::identity();
+        t.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&math::na_mat(&math::to_dcm(&self.q)));
+        let mut pn = t * self.p * t.transpose();
         for (i, _) in axes.iter().enumerate().filter(|(_, on)| **on) {
-            for j in 0..6 {
-                pn[i][j] = 0.0;
-                pn[j][i] = 0.0;
-            }
-            pn[i][i] = var;
+            pn.row_mut(i).fill(0.0);
+            pn.column_mut(i).fill(0.0);
+            pn[(i, i)] = var;
         }
         // P = T' P_n T.
-        let tt: Mat6 = std::array::from_fn(|i| std::array::from_fn(|j| t[j][i]));
-        let mut p = linalg::mul6_t(&linalg::mul6(&tt, &pn), &tt);
-        linalg::symmetrize(&mut p);
-        self.p = p;
+        self.p = symmetrized(&(t.transpose() * pn * t));
     }
 
     fn inject_rotation(&mut self, dtheta: &Vec3) {
@@ -412,7 +373,7 @@ impl AttitudeFilter {
 /// The heading innovation `z` (rad): the angle about Up from the horizontal part of
 /// `v = C m` to that of `r`.
 pub(super) fn heading_innovation(c: &Mat3, m: &Vec3, r: &Vec3) -> f64 {
-    let v = quat::mat_vec(c, m);
+    let v = math::mat_vec(c, m);
     (v[0] * r[1] - v[1] * r[0]).atan2(v[0] * r[0] + v[1] * r[1])
 }
 
@@ -420,13 +381,13 @@ pub(super) fn heading_innovation(c: &Mat3, m: &Vec3, r: &Vec3) -> f64 {
 pub(super) fn heading_h(c: &Mat3, r: &Vec3) -> [f64; 6] {
     let rh2 = r[0] * r[0] + r[1] * r[1];
     let h_n = [-r[2] * r[0] / rh2, -r[2] * r[1] / rh2, 1.0];
-    let hb = quat::mat_t_vec(c, &h_n);
+    let hb = math::mat_t_vec(c, &h_n);
     [hb[0], hb[1], hb[2], 0.0, 0.0, 0.0]
 }
 
 /// `H = [[y_hat x] 0]`.
 pub(super) fn vector_h(y_hat: &Vec3) -> [[f64; 6]; 3] {
-    let s = quat::skew(y_hat);
+    let s = math::skew(y_hat);
     std::array::from_fn(|i| [s[i][0], s[i][1], s[i][2], 0.0, 0.0, 0.0])
 }
 
@@ -436,14 +397,8 @@ fn diag3(v: f64) -> [[f64; 3]; 3] {
 
 /// `G P G'`, `G = diag(I - [dtheta/2 x], I)`, symmetrised.
 pub(super) fn reset_covariance(p: &Mat6, dtheta: &Vec3) -> Mat6 {
-    let s = quat::skew(dtheta);
-    let mut g = linalg::identity6();
-    for i in 0..3 {
-        for j in 0..3 {
-            g[i][j] -= 0.5 * s[i][j];
-        }
-    }
-    let mut out = linalg::mul6_t(&linalg::mul6(&g, p), &g);
-    linalg::symmetrize(&mut out);
-    out
+    let mut g = Mat6::identity();
+    g.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(nalgebra::Matrix3::identity() - math::na_vec(dtheta).cross_matrix() * 0.5));
+    symmetrized(&(g * p * g.transpose()))
 }

@@ -16,6 +16,8 @@
 //! flagged by the caller) is left out of that sample: H and R are reduced to the valid rows.
 //! With no valid channel the step only predicts. `dt` comes from the board's timestamps; a gap
 //! is just a larger `dt` (or an explicit `predict`). No allocation after construction.
+//! The per-sample kernel is hand-written (`seqkf.rs`, with its side-by-side benchmark
+//! against nalgebra's fixed-size types in the module doc).
 
 use super::error::{FusionError, StepError};
 use super::matrix::Mat;

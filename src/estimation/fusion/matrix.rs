@@ -1,9 +1,24 @@
 //! Small dense linear algebra for the fusion module: a row-major `Mat` used at construction
-//! and in the Riccati analysis (allocation allowed there), plus slice kernels that the
-//! per-sample path uses on preallocated buffers (no allocation).
+//! and in the Riccati analysis (allocation allowed there; its Cholesky, inverse and
+//! eigenvalues are nalgebra's on `DMatrix`), plus the two slice kernels of the per-sample
+//! whitening (`seqkf.rs`, `olc.rs`) on preallocated buffers (no allocation).
 //!
-//! Sizes are tiny (at most 51 x 51), so plain loops are adequate; the per-sample kernels
-//! are written so that their inner loops run over contiguous memory and auto-vectorise.
+//! The whitening kernels stay hand-written: the factor is `m x m` with `m` (the valid
+//! channels, 1..=16) known only at run time. nalgebra's stack-only route for a run-time
+//! size, a `SMatrix<f64, 16, 16>` padded with the identity, `Cholesky::new`, then
+//! `solve_lower_triangular_mut` on the identity, is 2x to 60x slower; even at the exact
+//! compile-time size (which would need a dispatch over 16 sizes) it is no faster, and 1.8x
+//! slower at m = 16 (`cargo bench -p vgyro-bench -- nalgebra`, release build, branch h/math
+//! on 9bd4a4a, 2026-12-18, 2-core VM under load ~5 from other builds, median of 5 runs of
+//! 200,000 calls, ns per factor and inverse, three runs' range):
+//!
+//! | m | hand (these kernels) | nalgebra, padded 16 x 16 | nalgebra, exact `SMatrix<m, m>` |
+//! | --- | --- | --- | --- |
+//! | 3 | 76-131 | 4400-4860 | 129-136 |
+//! | 8 | 487-515 | 4460-4740 | 516-547 |
+//! | 16 | 2550-2620 | 4720-4960 | 4525-4570 |
+
+use nalgebra::{Cholesky, DMatrix, SymmetricEigen};
 
 /// Row-major dense matrix.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,90 +138,63 @@ impl Mat {
         self.data.iter().fold(0.0, |m, v| m.max(v.abs()))
     }
 
-    /// Lower Cholesky factor `L` with `self = L L'`, or `None` if not positive definite.
+    /// As nalgebra's (column-major) dynamic matrix.
+    pub fn to_na(&self) -> DMatrix<f64> {
+        DMatrix::from_row_slice(self.rows, self.cols, &self.data)
+    }
+
+    /// From nalgebra's dynamic matrix.
+    pub fn from_na(m: &DMatrix<f64>) -> Mat {
+        let mut out = Mat::zeros(m.nrows(), m.ncols());
+        for i in 0..m.nrows() {
+            for j in 0..m.ncols() {
+                out[(i, j)] = m[(i, j)];
+            }
+        }
+        out
+    }
+
+    /// Lower Cholesky factor `L` with `self = L L'` (nalgebra's `Cholesky`, which reads the
+    /// lower triangle), or `None` if not positive definite.
     pub fn cholesky(&self) -> Option<Mat> {
-        let mut l = self.clone();
-        cholesky_in_place(&mut l.data, self.rows).then_some(l)
+        Cholesky::new(self.to_na()).map(|c| Mat::from_na(&c.l()))
     }
 
-    /// Inverse by Gauss-Jordan elimination with partial pivoting; `None` if singular.
+    /// Inverse by nalgebra's LU with partial pivoting; `None` if singular or not finite.
+    ///
+    /// Not `DMatrix::try_inverse`: up to 4 x 4 that is the adjugate over the determinant,
+    /// which is not backward stable; on the doubling steps of `riccati.rs` (`I + G H` with
+    /// `G = R_d^-1` large) it loses enough that `config/attitude/static.toml` (N = 4,
+    /// 40 Hz at 200 Hz) reached only 20.3 Hz, where pivoting reaches 40.0 Hz.
     pub fn inverse(&self) -> Option<Mat> {
-        let n = self.rows;
-        assert_eq!(n, self.cols, "inverse of a non-square matrix");
-        let mut a = self.clone();
-        let mut inv = Mat::identity(n);
-        let scale = self.max_abs();
-        for c in 0..n {
-            let piv = (c..n).max_by(|&i, &j| a[(i, c)].abs().total_cmp(&a[(j, c)].abs()))?;
-            if a[(piv, c)].abs() <= scale * 1e-300 || !a[(piv, c)].is_finite() {
-                return None;
-            }
-            for j in 0..n {
-                a.data.swap(c * n + j, piv * n + j);
-                inv.data.swap(c * n + j, piv * n + j);
-            }
-            let d = a[(c, c)];
-            for j in 0..n {
-                a[(c, j)] /= d;
-                inv[(c, j)] /= d;
-            }
-            for i in 0..n {
-                if i != c {
-                    let f = a[(i, c)];
-                    if f != 0.0 {
-                        for j in 0..n {
-                            a[(i, j)] -= f * a[(c, j)];
-                            inv[(i, j)] -= f * inv[(c, j)];
-                        }
-                    }
-                }
-            }
-        }
-        Some(inv)
+        assert_eq!(self.rows, self.cols, "inverse of a non-square matrix");
+        self.to_na()
+            .lu()
+            .try_inverse()
+            .filter(|i| i.iter().all(|v| v.is_finite()))
+            .map(|i| Mat::from_na(&i))
     }
 
-    /// Eigenvalues of a symmetric matrix (cyclic Jacobi), ascending.
+    /// Eigenvalues of the symmetric part `(self + self') / 2` (nalgebra's
+    /// `SymmetricEigen`), ascending; all NaN if the iteration does not converge (a
+    /// non-finite entry).
     pub fn sym_eigenvalues(&self) -> Vec<f64> {
-        let n = self.rows;
-        let mut a = self.symmetrized();
-        for _sweep in 0..100 {
-            let off: f64 = (0..n)
-                .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-                .map(|(i, j)| a[(i, j)] * a[(i, j)])
-                .sum();
-            if off <= 1e-30 * a.max_abs().powi(2) || off == 0.0 {
-                break;
-            }
-            for p in 0..n {
-                for q in p + 1..n {
-                    let apq = a[(p, q)];
-                    if apq == 0.0 {
-                        continue;
-                    }
-                    let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
-                    let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                    let t = if theta == 0.0 { 1.0 } else { t };
-                    let c = 1.0 / (t * t + 1.0).sqrt();
-                    let s = t * c;
-                    for k in 0..n {
-                        let akp = a[(k, p)];
-                        let akq = a[(k, q)];
-                        a[(k, p)] = c * akp - s * akq;
-                        a[(k, q)] = s * akp + c * akq;
-                    }
-                    for k in 0..n {
-                        let apk = a[(p, k)];
-                        let aqk = a[(q, k)];
-                        a[(p, k)] = c * apk - s * aqk;
-                        a[(q, k)] = s * apk + c * aqk;
-                    }
-                }
-            }
-        }
-        let mut ev: Vec<f64> = (0..n).map(|i| a[(i, i)]).collect();
+        let mut ev: Vec<f64> = match sym_eigen(self.symmetrized().to_na()) {
+            Some(e) => e.eigenvalues.iter().copied().collect(),
+            None => vec![f64::NAN; self.rows],
+        };
         ev.sort_by(f64::total_cmp);
         ev
     }
+}
+
+/// nalgebra's symmetric eigen-decomposition (lower triangle read) with a bounded number of
+/// implicit QR sweeps: `None` instead of iterating forever on a non-finite matrix.
+pub fn sym_eigen(a: DMatrix<f64>) -> Option<SymmetricEigen<f64, nalgebra::Dyn>> {
+    if !a.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    SymmetricEigen::try_new(a, f64::EPSILON, 10_000)
 }
 
 impl std::ops::Index<(usize, usize)> for Mat {

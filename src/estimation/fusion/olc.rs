@@ -161,7 +161,7 @@ impl FixedCombination {
         // Pass 2 needs L^-1 again, so the coefficient assembly recomputes it per axis.
         for pass in 0..2 {
             let ginv = if pass == 1 {
-                match inverse3(&g3) {
+                match crate::estimation::math::inverse(&g3) {
                     Some(gi) => gi,
                     None => {
                         self.observable = false;
@@ -251,27 +251,6 @@ impl FixedCombination {
 
 fn all_valid(n: usize) -> u64 {
     (1u64 << (3 * n)) - 1
-}
-
-/// Inverse of a 3 x 3 matrix by cofactors; `None` if (relatively) singular.
-fn inverse3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let c = |i: usize, j: usize| {
-        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
-        let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
-        m[i1][j1] * m[i2][j2] - m[i1][j2] * m[i2][j1]
-    };
-    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
-    let scale = m.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
-    if det.is_nan() || det.abs() <= 1e-12 * scale.powi(3) {
-        return None;
-    }
-    let mut inv = [[0.0; 3]; 3];
-    for (i, row) in inv.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = c(j, i) / det;
-        }
-    }
-    Some(inv)
 }
 
 impl VirtualGyro for FixedCombination {

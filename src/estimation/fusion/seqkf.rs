@@ -37,6 +37,24 @@
 //!   difference exactly as SSE2 does, so the results are bit-identical, only wider.
 //!
 //! Nothing here allocates after construction.
+//!
+//! Why hand-written and not nalgebra: the state count (N + 1 or 3N + 3) and the valid
+//! channels are known only at run time, and the sequential whitened updates touch only the
+//! `nnz` non-zero entries of each row. Beside a dense Kalman filter on nalgebra's
+//! fixed-size types with the same model (`P += Q_d`, `S = H P H' + R_d`, `Cholesky`,
+//! Joseph form; `bench/benches/pipeline.rs`, `DenseKf`), all channels valid (`cargo bench
+//! -p vgyro-bench -- nalgebra`, release build, branch h/math on 9bd4a4a, 2026-12-18, 2-core
+//! VM under load ~5 from other builds, median of 5 runs, three runs' range):
+//!
+//! | step | this core | nalgebra dense, fixed size |
+//! | --- | --- | --- |
+//! | one aligned axis, N = 3 (4 states, 3 channels, Joseph) | 391-411 ns | 344-364 ns |
+//! | stacked, N = 16 (51 states, 48 channels, symmetric) | 36.4-36.7 us | 353-369 us |
+//!
+//! The stacked core is 10x faster than nalgebra. For one aligned axis at N = 3 the dense
+//! fixed-size filter is ~12 % faster with every channel valid, but it is compiled for one N
+//! and has no masked (reduced-row) update; moving the aligned filter onto it would take a
+//! const-generic filter per N with masked updates, not written: it keeps this core.
 
 use super::error::{FusionError, StepError};
 use super::matrix::{cholesky_in_place, lower_inverse_in_place};

@@ -17,6 +17,8 @@
 //! updates, each whitened row touching at most N + 3 states, with the symmetric covariance
 //! form (`seqkf.rs`). With every `M_i = I` this filter splits into three `AxisFilter`s and
 //! gives the same estimates (tested).
+//! The per-sample kernel is hand-written (`seqkf.rs`, with its side-by-side benchmark
+//! against nalgebra's fixed-size types in the module doc).
 
 use super::error::{FusionError, StepError};
 use super::kalman::{check_len, check_q_omega};

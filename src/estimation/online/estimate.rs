@@ -462,36 +462,21 @@ fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3
     Some((beta, cov))
 }
 
-/// Gauss-Jordan inverse of the leading `n x n` block (n <= 3); `None` if near singular.
+/// Inverse of the leading `n x n` block (n <= 3) by nalgebra's LU with partial pivoting;
+/// `None` if a pivot is below 1e-12 (near singular: the columns are scaled to unit norm).
 fn invert(a: &[[f64; 3]; 3], n: usize) -> Option<[[f64; 3]; 3]> {
-    let mut m = *a;
-    let mut inv = [[0.0; 3]; 3];
-    for (i, row) in inv.iter_mut().enumerate().take(n) {
-        row[i] = 1.0;
+    let lu = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]).lu();
+    if lu.u().diagonal().iter().any(|p| !(p.abs() >= 1e-12)) {
+        return None;
     }
-    for c in 0..n {
-        let piv = (c..n).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))?;
-        if m[piv][c].abs() < 1e-12 {
-            return None;
-        }
-        m.swap(c, piv);
-        inv.swap(c, piv);
-        let d = m[c][c];
+    let inv = lu.try_inverse()?;
+    let mut out = [[0.0; 3]; 3];
+    for i in 0..n {
         for j in 0..n {
-            m[c][j] /= d;
-            inv[c][j] /= d;
-        }
-        for i in 0..n {
-            if i != c {
-                let f = m[i][c];
-                for j in 0..n {
-                    m[i][j] -= f * m[c][j];
-                    inv[i][j] -= f * inv[c][j];
-                }
-            }
+            out[i][j] = inv[(i, j)];
         }
     }
-    Some(inv)
+    Some(out)
 }
 
 fn model_avar(fit: &NoiseFit, tau: f64) -> f64 {

@@ -21,6 +21,7 @@
 //! `rho > -1/(N-1)`, shifted by eps). The projection has priority over the step bound.
 
 use crate::estimation::allan::Estimate;
+use crate::estimation::fusion::matrix::sym_eigen;
 use crate::estimation::fusion::{ArrayNoise, Correlation};
 
 /// Why a parameter got its new value.
@@ -110,53 +111,18 @@ pub fn guarded_scale(gyro: usize, current: f64, est: Estimate, ratio: f64) -> Pa
     }
 }
 
-/// Eigen-decomposition of a symmetric `n x n` matrix (cyclic Jacobi): (eigenvalues,
-/// eigenvectors as columns of a row-major matrix).
-pub fn sym_eigen(a: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut a = a.to_vec();
-    let mut v = vec![0.0; n * n];
-    for i in 0..n {
-        v[i * n + i] = 1.0;
+/// Eigen-decomposition of a symmetric `n x n` row-major matrix (nalgebra's
+/// `SymmetricEigen` through [`sym_eigen`](crate::estimation::fusion::matrix::sym_eigen)):
+/// (eigenvalues, eigenvectors as columns of a row-major matrix).
+pub fn sym_eigen_rows(a: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+    match sym_eigen(nalgebra::DMatrix::from_row_slice(n, n, a)) {
+        Some(e) => (
+            e.eigenvalues.iter().copied().collect(),
+            (0..n * n).map(|k| e.eigenvectors[(k / n, k % n)]).collect(),
+        ),
+        // Not finite: NaN, which the `ArrayNoise` validation after the projection refuses.
+        None => (vec![f64::NAN; n], vec![f64::NAN; n * n]),
     }
-    for _sweep in 0..100 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i * n + j] * a[i * n + j])
-            .sum();
-        let scale: f64 = a.iter().map(|x| x * x).sum();
-        if off <= 1e-30 * scale || off == 0.0 {
-            break;
-        }
-        for p in 0..n {
-            for q in p + 1..n {
-                let apq = a[p * n + q];
-                if apq == 0.0 {
-                    continue;
-                }
-                let theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for k in 0..n {
-                    let (akp, akq) = (a[k * n + p], a[k * n + q]);
-                    a[k * n + p] = c * akp - s * akq;
-                    a[k * n + q] = s * akp + c * akq;
-                }
-                for k in 0..n {
-                    let (apk, aqk) = (a[p * n + k], a[q * n + k]);
-                    a[p * n + k] = c * apk - s * aqk;
-                    a[q * n + k] = s * apk + c * aqk;
-                }
-                for k in 0..n {
-                    let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
-                    v[k * n + p] = c * vkp - s * vkq;
-                    v[k * n + q] = s * vkp + c * vkq;
-                }
-            }
-        }
-    }
-    ((0..n).map(|i| a[i * n + i]).collect(), v)
 }
 
 /// Projects a symmetric matrix with unit diagonal onto correlation matrices whose smallest
@@ -172,7 +138,7 @@ pub fn nearest_correlation(c: &[f64], n: usize, min_eigenvalue: f64) -> (Vec<f64
         }
         sym[i * n + i] = 1.0;
     }
-    let (lambda, v) = sym_eigen(&sym, n);
+    let (lambda, v) = sym_eigen_rows(&sym, n);
     if lambda.iter().all(|&l| l >= min_eigenvalue) {
         return (sym, false);
     }
@@ -346,7 +312,7 @@ mod tests {
         // Equicorrelated 3x3, rho: eigenvalues 1 + 2 rho and 1 - rho (twice).
         let r = 0.4;
         let c = [1.0, r, r, r, 1.0, r, r, r, 1.0];
-        let (mut l, _) = sym_eigen(&c, 3);
+        let (mut l, _) = sym_eigen_rows(&c, 3);
         l.sort_by(f64::total_cmp);
         assert!((l[0] - 0.6).abs() < 1e-12 && (l[1] - 0.6).abs() < 1e-12);
         assert!((l[2] - 1.8).abs() < 1e-12);
@@ -361,7 +327,7 @@ mod tests {
                    -0.9, 0.9,  1.0];
         let (c, changed) = nearest_correlation(&bad, 3, 1e-3);
         assert!(changed);
-        let (l, _) = sym_eigen(&c, 3);
+        let (l, _) = sym_eigen_rows(&c, 3);
         let min = l.iter().copied().fold(f64::INFINITY, f64::min);
         assert!(min > 0.0, "{min}");
         for i in 0..3 {

@@ -28,7 +28,7 @@
 use super::harness::{Quat, Rec};
 use ahrs::Ahrs;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use vgyro::estimation::attitude::quat;
+use vgyro::estimation::math as quat;
 
 /// `Exp(pi/2 e_z)`.
 fn q_z90() -> Quat {

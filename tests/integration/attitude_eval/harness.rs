@@ -22,13 +22,16 @@
 //!   identity mounting weigh each bias `1/N`; `g_dc` is the first level's DC gain).
 #![allow(dead_code)]
 
+use nalgebra::{DMatrix, DVector};
 use vgyro::config::Config;
 use vgyro::daemon::board::BoardConfig;
 use vgyro::daemon::estimators::{EstimatorBank, FusionSettings};
 use vgyro::daemon::frame::RxFrame;
 use vgyro::daemon::front_end::Processor;
-use vgyro::estimation::attitude::{quat, AttitudeFilter, AttitudeOutput, AttitudeSettings};
+use vgyro::estimation::attitude::Mat6;
+use vgyro::estimation::attitude::{AttitudeFilter, AttitudeOutput, AttitudeSettings};
 use vgyro::estimation::fusion::Analysis;
+use vgyro::estimation::math as quat;
 use vgyro::sim::{SimModel, Simulator};
 use vgyro_protocol::Frame;
 
@@ -227,36 +230,17 @@ impl ErrStats {
 
 /// `x' A^-1 x` for a symmetric positive definite 3x3 (Cholesky), or NaN.
 pub fn quad3(a: &[[f64; 3]; 3], x: &Vec3) -> f64 {
-    let mut m = [[0.0; 6]; 6];
-    for i in 0..3 {
-        for j in 0..3 {
-            m[i][j] = a[i][j];
-        }
-    }
-    quad_n(&m, &[x[0], x[1], x[2], 0.0, 0.0, 0.0], 3)
+    quad(DMatrix::from_fn(3, 3, |i, j| a[i][j]), x)
 }
 
 /// `x' A^-1 x` over the leading `n x n` block (Cholesky), or NaN if not positive definite.
-pub fn quad_n(a: &[[f64; 6]; 6], x: &[f64; 6], n: usize) -> f64 {
-    let mut l = [[0.0; 6]; 6];
-    for i in 0..n {
-        for j in 0..=i {
-            let s: f64 = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
-            if i == j {
-                if s <= 0.0 {
-                    return f64::NAN;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    let mut y = [0.0; 6];
-    for i in 0..n {
-        y[i] = (x[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>()) / l[i][i];
-    }
-    y[..n].iter().map(|v| v * v).sum()
+pub fn quad_n(a: &Mat6, x: &[f64; 6], n: usize) -> f64 {
+    quad(a.view((0, 0), (n, n)).into_owned(), &x[..n])
+}
+
+fn quad(a: DMatrix<f64>, x: &[f64]) -> f64 {
+    let x = DVector::from_column_slice(x);
+    a.cholesky().map_or(f64::NAN, |c| x.dot(&c.solve(&x)))
 }
 
 /// The second level under test, with what the evaluation reads from it.

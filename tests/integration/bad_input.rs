@@ -170,13 +170,8 @@ fn empty_and_random_dumps_do_not_panic() {
     let cfg = root().join("tests/data/static_n3.toml");
     let empty = d.join("empty.bin");
     std::fs::write(&empty, b"").unwrap();
-    let mut x: u32 = 12345;
-    let junk: Vec<u8> = (0..200_000)
-        .map(|_| {
-            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (x >> 24) as u8
-        })
-        .collect();
+    let mut x = vgyro::sim::rng::Stream::new(12345, 0);
+    let junk: Vec<u8> = (0..200_000).map(|_| (x.next_u64() >> 56) as u8).collect();
     let junkf = d.join("junk.bin");
     std::fs::write(&junkf, &junk).unwrap();
     for f in [&empty, &junkf] {

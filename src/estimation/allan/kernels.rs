@@ -246,16 +246,13 @@ pub(crate) fn angle_sum(
 mod tests {
     use super::*;
 
-    /// Pseudo-random walk (xorshift), reproducible.
+    /// Pseudo-random walk (the simulator's seeded generator), reproducible.
     fn walk(n: usize) -> Vec<f64> {
-        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut s = crate::sim::rng::Stream::new(0x9E37_79B9_7F4A_7C15, 0);
         let mut acc = 0.0;
         (0..n)
             .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                acc += (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                acc += s.uniform() - 0.5;
                 acc
             })
             .collect()

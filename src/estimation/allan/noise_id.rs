@@ -336,24 +336,11 @@ pub(crate) fn noise_id_decimated(
 mod tests {
     use super::*;
 
-    /// xorshift64* uniform, Box–Muller normal.
-    struct Rng(u64);
-    impl Rng {
-        fn uniform(&mut self) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            ((self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-        fn normal(&mut self) -> f64 {
-            let (u, v) = (self.uniform(), self.uniform());
-            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-        }
-    }
+    use crate::sim::rng::Stream;
 
     #[test]
     fn identifies_white_fm_and_random_walk_fm() {
-        let mut rng = Rng(0x1234_5678);
+        let mut rng = Stream::new(0x1234_5678, 0);
         let white: Vec<f64> = (0..5000).map(|_| rng.normal()).collect();
         let id = autocorr_noise_id(&white, 4, false, 2).unwrap().unwrap();
         assert_eq!(id.alpha, 0);
@@ -379,7 +366,7 @@ mod tests {
     fn only_the_first_max_points_are_used() {
         // White rate for the first MAX_POINTS samples, then a strong random walk: with the
         // bound, m = 1 sees white FM (alpha 0); the whole series would read as RWFM (-2).
-        let mut rng = Rng(0x9E37_79B9);
+        let mut rng = Stream::new(0x9E37_79B9, 0);
         let mut acc = 0.0;
         let y: Vec<f64> = (0..3 * MAX_POINTS)
             .map(|k| {

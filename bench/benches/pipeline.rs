@@ -1,5 +1,5 @@
 //! vgyro benchmarks (`cargo bench -p vgyro-bench`, or one group:
-//! `cargo bench -p vgyro-bench -- decoder|ring|replay|filter`).
+//! `cargo bench -p vgyro-bench -- decoder|ring|replay|filter|nalgebra`).
 //!
 //! - decoder: vgyro-protocol on N = 3 and N = 16 streams beside the `mavlink` crate parsing
 //!   MAVLink v2 HIGHRES_IMU messages from a byte buffer, in the same run;
@@ -7,7 +7,10 @@
 //!   crossbeam's ArrayQueue and crossbeam-channel: saturated throughput, and the hand-off
 //!   latency at a paced rate with the daemon's park/unpark wake-up;
 //! - replay: a one-hour N = 3 dump through the whole pipeline, as `vgyro replay` runs it;
-//! - filter: one 200 Hz step of the estimators (N = 3 aligned, N = 16 general mounting).
+//! - filter: one 200 Hz step of the estimators (N = 3 aligned, N = 16 general mounting);
+//! - nalgebra: the hand-written per-sample kernels beside the same computation on
+//!   nalgebra's fixed-size types (the whitening factor of `seqkf.rs` and `olc.rs`, one
+//!   aligned-axis and one stacked filter step against a dense fixed-size Kalman filter).
 //!
 //! Timings are medians of repeated runs after a warm-up; percentiles come from every
 //! individual measurement.
@@ -507,6 +510,270 @@ fn bench_filter() {
     }
 }
 
+/// A dense Kalman filter on nalgebra's fixed-size types: the same model as the crate's
+/// virtual gyros (F = I, `P += Q_d`, `z = H x + v`, `R_d`), updated in one block with a
+/// Cholesky solve of `S = H P H' + R_d` and the Joseph form. The side-by-side reference of
+/// the hand-written sequential kernels (`estimation/fusion/seqkf.rs`).
+struct DenseKf<const NS: usize, const NM: usize> {
+    x: nalgebra::SVector<f64, NS>,
+    p: nalgebra::SMatrix<f64, NS, NS>,
+    h: nalgebra::SMatrix<f64, NM, NS>,
+    q_d: nalgebra::SMatrix<f64, NS, NS>,
+    r_d: nalgebra::SMatrix<f64, NM, NM>,
+}
+
+impl<const NS: usize, const NM: usize> DenseKf<NS, NM> {
+    fn step(&mut self, z: &nalgebra::SVector<f64, NM>) {
+        self.p += self.q_d;
+        let pht = self.p * self.h.transpose();
+        let s = self.h * pht + self.r_d;
+        let Some(chol) = nalgebra::Cholesky::new(s) else {
+            return;
+        };
+        let k = chol.solve(&pht.transpose()).transpose();
+        self.x += k * (z - self.h * self.x);
+        let a = nalgebra::SMatrix::<f64, NS, NS>::identity() - k * self.h;
+        self.p = a * self.p * a.transpose() + k * self.r_d * k.transpose();
+    }
+}
+
+/// The whitening of one group (`seqkf.rs`): `L^-1` of the `m x m` valid block of `R`.
+fn whiten_hand(r: &[f64], m: usize, buf: &mut [f64]) -> f64 {
+    use vgyro::estimation::fusion::matrix::{cholesky_in_place, lower_inverse_in_place};
+    buf[..m * m].copy_from_slice(&r[..m * m]);
+    if !cholesky_in_place(&mut buf[..m * m], m) {
+        return f64::NAN;
+    }
+    lower_inverse_in_place(&mut buf[..m * m], m);
+    buf[m * m - 1]
+}
+
+/// The same with nalgebra on the stack: the block padded with the identity to 16 x 16.
+fn whiten_na_padded(r: &[f64], m: usize) -> f64 {
+    let mut s = nalgebra::SMatrix::<f64, 16, 16>::identity();
+    for i in 0..m {
+        for j in 0..m {
+            s[(i, j)] = r[i * m + j];
+        }
+    }
+    let Some(c) = nalgebra::Cholesky::new(s) else {
+        return f64::NAN;
+    };
+    let mut x = nalgebra::SMatrix::<f64, 16, 16>::identity();
+    c.l_dirty().solve_lower_triangular_mut(&mut x);
+    x[(m - 1, m - 1)]
+}
+
+/// The same at the exact size `M` (a filter would dispatch on `m` at run time).
+fn whiten_na_fixed<const M: usize>(r: &[f64]) -> f64 {
+    let s = nalgebra::SMatrix::<f64, M, M>::from_fn(|i, j| r[i * M + j]);
+    let Some(c) = nalgebra::Cholesky::new(s) else {
+        return f64::NAN;
+    };
+    let mut x = nalgebra::SMatrix::<f64, M, M>::identity();
+    c.l_dirty().solve_lower_triangular_mut(&mut x);
+    x[(M - 1, M - 1)]
+}
+
+/// Hand-written kernels against nalgebra, same inputs, same run: the whitening factor of
+/// `seqkf.rs` / `olc.rs`, and one filter step (N = 3 aligned axis, N = 16 stacked).
+fn bench_nalgebra() {
+    use vgyro::estimation::fusion::{
+        ArrayNoise, AxisFilter, AxisModel, Correlation, FilterInit, StackedFilter, VirtualGyro,
+    };
+    println!("## hand-written kernels against nalgebra (median of 5 runs, ns per call)");
+    println!("| kernel | size | hand | nalgebra padded 16x16 | nalgebra exact size |");
+    println!("| --- | --- | --- | --- | --- |");
+    const REPS: usize = 200_000;
+    for m in [3usize, 8, 16] {
+        let noise = ArrayNoise::from_datasheet(
+            &vec![0.3; m],
+            &vec![3.0; m],
+            &Correlation::Uniform(0.3),
+            &Correlation::Uniform(0.3),
+        )
+        .expect("noise");
+        let r = noise.r().as_slice().to_vec();
+        let mut buf = vec![0.0; m * m];
+        let (hand, a) = time_it(5, || {
+            let mut acc = 0.0;
+            for _ in 0..REPS {
+                acc += whiten_hand(black_box(&r), m, &mut buf);
+            }
+            acc.to_bits()
+        });
+        let (padded, b) = time_it(5, || {
+            let mut acc = 0.0;
+            for _ in 0..REPS {
+                acc += whiten_na_padded(black_box(&r), m);
+            }
+            acc.to_bits()
+        });
+        let fixed_one = |r: &[f64]| match m {
+            3 => whiten_na_fixed::<3>(r),
+            8 => whiten_na_fixed::<8>(r),
+            _ => whiten_na_fixed::<16>(r),
+        };
+        let (fixed, c) = time_it(5, || {
+            let mut acc = 0.0;
+            for _ in 0..REPS {
+                acc += fixed_one(black_box(&r));
+            }
+            acc.to_bits()
+        });
+        // The three compute the same factor (last diagonal entry of L^-1).
+        let (a, b, c) = (f64::from_bits(a), f64::from_bits(b), f64::from_bits(c));
+        assert!((a - b).abs() <= 1e-9 * a.abs() && (a - c).abs() <= 1e-9 * a.abs());
+        let ns = |t: f64| t / REPS as f64 * 1e9;
+        println!(
+            "| whitening L^-1 (Cholesky + triangular inverse) | m = {m} | {:.0} | {:.0} | {:.0} |",
+            ns(hand),
+            ns(padded),
+            ns(fixed)
+        );
+    }
+
+    println!("| kernel | size | hand (seqkf.rs) | nalgebra dense fixed-size | |");
+    let dt = 0.005;
+    let init = FilterInit::default();
+    let q_omega = 1.0;
+    let mut x: u64 = 7;
+    let mut draw = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 40) as f64 * 1e-9
+    };
+    // N = 3, one axis: 4 states, 3 channels.
+    {
+        let noise = ArrayNoise::from_datasheet(
+            &[0.3; 3],
+            &[3.0; 3],
+            &Correlation::Uniform(0.3),
+            &Correlation::Uniform(0.3),
+        )
+        .expect("noise");
+        let mut hand = AxisFilter::new(&noise, q_omega, dt, &init).expect("axis");
+        let model = AxisModel::new(&noise, q_omega, dt);
+        let na = |m: &vgyro::estimation::fusion::matrix::Mat| m.to_na();
+        let mut dense = DenseKf::<4, 3> {
+            x: nalgebra::SVector::zeros(),
+            p: nalgebra::SMatrix::from_diagonal(&nalgebra::SVector::<f64, 4>::from_fn(|i, _| {
+                if i < 3 {
+                    init.bias_std.powi(2)
+                } else {
+                    init.rate_std.powi(2)
+                }
+            })),
+            h: nalgebra::SMatrix::from_iterator(na(&model.h).iter().copied()),
+            q_d: nalgebra::SMatrix::from_iterator(na(&model.q_d).iter().copied()),
+            r_d: nalgebra::SMatrix::from_iterator(na(&model.r_d).iter().copied()),
+        };
+        let ys: Vec<[f64; 3]> = (0..REPS).map(|_| [draw(), draw(), draw()]).collect();
+        let valid = [true; 3];
+        let (t_hand, _) = time_it(5, || {
+            for y in &ys {
+                black_box(hand.step(dt, black_box(y), &valid).expect("step"));
+            }
+            0
+        });
+        let (t_dense, _) = time_it(5, || {
+            for y in &ys {
+                dense.step(&nalgebra::SVector::<f64, 3>::from(*black_box(y)));
+            }
+            black_box(dense.x[3]).to_bits()
+        });
+        // Same model, same data: the same estimate (to rounding).
+        assert!(
+            (hand.rate() - dense.x[3]).abs() < 1e-9,
+            "{} vs {}",
+            hand.rate(),
+            dense.x[3]
+        );
+        println!(
+            "| one aligned-axis step (4 states, 3 channels) | N = 3 | {:.0} | {:.0} | |",
+            t_hand / REPS as f64 * 1e9,
+            t_dense / REPS as f64 * 1e9
+        );
+    }
+    // N = 16 stacked, general mounting: 51 states, 48 channels.
+    {
+        const N: usize = 16;
+        let noise = ArrayNoise::from_datasheet(
+            &[0.3; N],
+            &[3.0; N],
+            &Correlation::Uniform(0.3),
+            &Correlation::Uniform(0.3),
+        )
+        .expect("noise");
+        let mounting: Vec<_> = (0..N)
+            .map(|i| {
+                vgyro::estimation::mounting::from_rpy_deg([
+                    10.0 * i as f64,
+                    7.0 * i as f64,
+                    13.0 * i as f64,
+                ])
+            })
+            .collect();
+        let mut hand = StackedFilter::new(&noise, &mounting, q_omega, dt, &init).expect("stacked");
+        let mut dense = Box::new(DenseKf::<51, 48> {
+            x: nalgebra::SVector::zeros(),
+            p: nalgebra::SMatrix::zeros(),
+            h: nalgebra::SMatrix::zeros(),
+            q_d: nalgebra::SMatrix::zeros(),
+            r_d: nalgebra::SMatrix::zeros(),
+        });
+        for i in 0..3 * N + 3 {
+            dense.p[(i, i)] = if i < 3 * N {
+                init.bias_std.powi(2)
+            } else {
+                init.rate_std.powi(2)
+            };
+        }
+        for c in 0..3 {
+            dense.q_d[(3 * N + c, 3 * N + c)] = dt * q_omega;
+        }
+        for g in 0..N {
+            for a in 0..3 {
+                let row = 3 * g + a;
+                dense.h[(row, row)] = 1.0;
+                for c in 0..3 {
+                    dense.h[(row, 3 * N + c)] = mounting[g][a][c];
+                }
+                for j in 0..N {
+                    dense.q_d[(row, 3 * j + a)] = dt * noise.q_b()[(g, j)];
+                    dense.r_d[(row, 3 * j + a)] = noise.r()[(g, j)] / dt;
+                }
+            }
+        }
+        let reps = REPS / 50;
+        let ys: Vec<[[f64; 3]; N]> = (0..reps)
+            .map(|_| std::array::from_fn(|_| [draw(), draw(), draw()]))
+            .collect();
+        let valid = [[true; 3]; N];
+        let (t_hand, _) = time_it(5, || {
+            for y in &ys {
+                black_box(hand.step(dt, black_box(y), &valid).expect("step"));
+            }
+            0
+        });
+        let (t_dense, _) = time_it(5, || {
+            for y in &ys {
+                let z = nalgebra::SVector::<f64, 48>::from_fn(|k, _| y[k / 3][k % 3]);
+                dense.step(black_box(&z));
+            }
+            black_box(dense.x[3 * N]).to_bits()
+        });
+        let (h, d) = (hand.rate().omega[0], dense.x[3 * N]);
+        assert!((h - d).abs() < 1e-9, "{h} vs {d}");
+        println!(
+            "| one stacked step (51 states, 48 channels) | N = 16 | {:.0} | {:.0} | |",
+            t_hand / reps as f64 * 1e9,
+            t_dense / reps as f64 * 1e9
+        );
+    }
+}
+
 fn main() {
     let filter: Vec<String> = std::env::args()
         .skip(1)
@@ -527,6 +794,9 @@ fn main() {
     }
     if want("filter") {
         bench_filter();
+    }
+    if want("nalgebra") || want("whitening") {
+        bench_nalgebra();
     }
     if want("replay") {
         bench_replay();

@@ -224,6 +224,11 @@ pub(super) fn axis(key: &str, a: &AxisParam) -> Result<Vec3, SimParamError> {
 /// Lower Cholesky factor of a symmetric positive semi-definite matrix; zero pivots
 /// (within 1e-12) give zero columns. `Err(j)` names the first pivot that shows the
 /// matrix is not PSD.
+///
+/// Not nalgebra's `Cholesky`, which refuses a zero pivot: a simulated array may have
+/// perfectly correlated gyros (`rho = 1`, a singular but valid correlation matrix), whose
+/// noise is drawn through this factor's zero columns. Run once per simulator, at
+/// validation.
 pub fn cholesky_psd(a: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, usize> {
     let n = a.len();
     let mut l = vec![vec![0.0; n]; n];

@@ -577,6 +577,8 @@ fn whiten_na_fixed<const M: usize>(r: &[f64]) -> f64 {
 
 /// Hand-written kernels against nalgebra, same inputs, same run: the whitening factor of
 /// `seqkf.rs` / `olc.rs`, and one filter step (N = 3 aligned axis, N = 16 stacked).
+// The dense model is filled indexed as its equations are written (H[3g + a][3N + c]).
+#[allow(clippy::needless_range_loop)]
 fn bench_nalgebra() {
     use vgyro::estimation::fusion::{
         ArrayNoise, AxisFilter, AxisModel, Correlation, FilterInit, StackedFilter, VirtualGyro,

@@ -28,6 +28,14 @@
 //!
 //! Not initialised, the filter propagates nothing and every update returns
 //! [`UpdateOutcome::NotInitialised`](super::UpdateOutcome::NotInitialised).
+//!
+//! The covariance algebra is nalgebra's, on the stack (`Matrix6`, `SMatrix<M, 6>`,
+//! `Cholesky`), not the hand-written 6x6 loops it replaced: one math layer for the
+//! project, at a cost measured side by side (`cargo bench -p vgyro-bench -- filter`, the
+//! bench binaries of 9bd4a4a and of this code run alternately four times each, release
+//! build, 2026-12-18, 2-core VM under load ~3): one N = 3 step of both levels (mag every
+//! 2nd sample) p50 2.10-2.14 us before, 2.20-2.21 us after, +0.1 us (+5 %), 1 % of the
+//! 10 us budget; the first level alone 0.85 -> 0.86 us (unchanged code, the noise floor).
 // Matrix code indexed as the equations are written (P[i][j], K[i][m] H[m][j]).
 #![allow(clippy::needless_range_loop)]
 

@@ -466,7 +466,12 @@ fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3
 /// `None` if a pivot is below 1e-12 (near singular: the columns are scaled to unit norm).
 fn invert(a: &[[f64; 3]; 3], n: usize) -> Option<[[f64; 3]; 3]> {
     let lu = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]).lu();
-    if lu.u().diagonal().iter().any(|p| !(p.abs() >= 1e-12)) {
+    if lu
+        .u()
+        .diagonal()
+        .iter()
+        .any(|p| p.is_nan() || p.abs() < 1e-12)
+    {
         return None;
     }
     let inv = lu.try_inverse()?;

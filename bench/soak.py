@@ -13,7 +13,14 @@ once: connect (to a port where no viewer listens), serve (no client ever joins) 
 Prints a table (minute, CPU % of one core over the last interval, RSS MiB) and a summary:
 CPU over the whole run and over its last 10 minutes, RSS at the end and its peak.
 
-    python3 bench/soak.py [--minutes 60] [--every 60] [--bin target/release/vgyro]
+With --ros2 the daemon also publishes over DDS (`[ros2]`, loopback only) to a Cyclone DDS
+subscriber (tests/integration/ros2_dds/subscribe.py, a separate process whose CPU is not
+counted), and the latency board frame -> Imu sample received is printed at the end: the
+sample's stamp is the board clock mapped to the host's receive time of the first frame
+(src/outputs/ros2_msgs.rs), so receive time minus stamp is the latency plus the board
+clock's drift since the start (the simulated board's clock is the host's).
+
+    python3 bench/soak.py [--minutes 60] [--every 60] [--bin target/release/vgyro] [--ros2]
 """
 
 import argparse
@@ -62,6 +69,8 @@ def main():
     ap.add_argument("--sinks", default="connect,serve,save",
                     help="Rerun sinks, comma-separated (connect, serve, save)")
     ap.add_argument("--threads", action="store_true", help="print CPU per thread at the end")
+    ap.add_argument("--ros2", action="store_true",
+                    help="[ros2] on, with a Cyclone DDS subscriber; prints the latency")
     ap.add_argument("--bin", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"),
                                                   "release", "vgyro"))
     a = ap.parse_args()
@@ -97,8 +106,20 @@ def main():
             text += f"serve_port = {serve_port}\n"
         if "save" in sinks:
             text += f"save = \"{os.path.join(d, 'soak.rrd')}\"\n"
-    open(daemon_cfg, "w").write(text)
     duration = a.minutes * 60.0
+    sub = None
+    if a.ros2:
+        domain = 100 + os.getpid() % 120
+        text += f"\n[ros2]\ndomain_id = {domain}\ninterfaces = [\"127.0.0.1\"]\n"
+        here = os.path.join(root, "tests", "integration", "ros2_dds")
+        env = dict(os.environ, CYCLONEDDS_URI="file://" + os.path.join(here, "cyclonedds.xml"))
+        sub = subprocess.Popen([sys.executable, os.path.join(here, "subscribe.py"),
+                                "--domain", str(domain), "--gyros", "3", "--idle-s", "5",
+                                "--timeout-s", str(duration + 120)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+        if sub.stderr.readline().strip() != "ready":
+            sys.exit("the Cyclone DDS subscriber did not start")
+    open(daemon_cfg, "w").write(text)
     board = subprocess.Popen([a.bin, "simulate", "--config", board_cfg, "--duration-s",
                               str(duration + 120), "--pty", "--pty-link", link],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -161,6 +182,15 @@ def main():
           f"(last 10 min {cpu_tail:.2f} %), RSS at end {total[2]:.1f} MiB, "
           f"peak {max(r[2] for r in rows):.1f} MiB, {received[0]} datagrams; daemon "
           f"exit {daemon.returncode}; files in {d}")
+    if sub is not None:
+        import json
+        got = json.loads(sub.communicate(timeout=60)[0])
+        lat = sorted((m["recv"] - m["stamp"]) / 1e6 for m in got["imu"])
+        pick = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))]
+        print(f"ros2: {len(lat)} Imu received, {sum(len(got[f'gyro{i}']) for i in range(3))} "
+              f"gyro samples, {len(got['health'])} health; latency board frame -> sample "
+              f"received p50 {pick(0.5):.3f} ms, p99 {pick(0.99):.3f} ms, "
+              f"max {lat[-1]:.3f} ms")
 
 
 if __name__ == "__main__":

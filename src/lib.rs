@@ -34,6 +34,12 @@
 //!        |
 //!        v
 //!  Rerun thread "vgyro-rerun": column sends -> spawn / connect / serve / .rrd sinks
+//!
+//!  filter thread --every sample + its gyros--> bounded ROS 2 queue (drop + count live;
+//!        |                                     wait in a replay)
+//!        v
+//!  ROS 2 thread "vgyro-ros2" ([ros2]): Imu, gyro<i>, 1 Hz health -> DDS writers
+//!        (RustDDS; the messages are outputs::ros2_msgs, the MCAP recording's too)
 //! ```
 //!
 //! The output thread also writes the health line (frames/s, CRC errors, gaps, drops,
@@ -60,7 +66,9 @@
 //!    source, ring,       |                |            |         |
 //!    front_end, threads  v                v            |         |
 //!    pipeline        outputs/         config           |         |
-//!                      udp, telemetry  (assembles the  |         |
+//!                      udp, mcap,      (assembles the  |         |
+//!                      ros2, ros2_msgs,                |         |
+//!                      telemetry                       |         |
 //!                        |             sections)       |         |
 //!                        v                             v         v
 //!  sim/ (model pure; board = its byte stream) ---> estimation/ (pure: no I/O)
@@ -74,8 +82,9 @@
 //! - [`estimation`]: the pure core: [`estimation::fusion`] (first level, the virtual gyro),
 //!   [`estimation::attitude`] (second level), [`estimation::allan`] (Allan-variance engine),
 //!   [`estimation::online`] (online identification and guarded retune), mounting, units.
-//! - [`outputs`]: [`outputs::udp`] (datagrams), [`outputs::mcap`] (ROS 2 MCAP recording) and
-//!   [`outputs::telemetry`] (Rerun viewer feed, health counters), side by side.
+//! - [`outputs`]: [`outputs::udp`] (datagrams), [`outputs::mcap`] (ROS 2 MCAP recording),
+//!   [`outputs::ros2`] (ROS 2 over DDS) and [`outputs::telemetry`] (Rerun viewer feed, health
+//!   counters), side by side; [`outputs::ros2_msgs`] the messages MCAP and DDS share.
 //! - [`sim`]: the pure simulated-board model (truth for every accuracy test) and
 //!   [`sim::board`], its byte stream on a file, stdout or a pseudo-terminal.
 //! - [`config`]: the TOML file, raw serde structs validated into typed values; errors

@@ -77,6 +77,7 @@ struct RawConfig {
     rerun: Option<crate::outputs::telemetry::RerunConfigRaw>,
     #[serde(default)]
     mcap: Option<crate::outputs::mcap::McapConfigRaw>,
+    ros2: Option<crate::outputs::ros2::Ros2ConfigRaw>,
 }
 
 /// `[attitude]`: the second-level filter. Every key is optional (defaults:
@@ -224,6 +225,8 @@ pub struct Config {
     /// The MCAP recording's settings; `None` without an `[mcap]` table (`--mcap` then
     /// uses the defaults).
     pub mcap: Option<crate::outputs::mcap::McapSettings>,
+    /// ROS 2 publishing; `None` without a `[ros2]` table (or with `enabled = false`).
+    pub ros2: Option<crate::outputs::ros2::Ros2Settings>,
     /// Host time between health lines, s (`[run] health_period_s`).
     pub health_period_s: f64,
 }
@@ -392,6 +395,10 @@ fn validate(
         None => None,
         Some(m) => Some(m.validate("mcap").map_err(|e| invalid(&e.key, e.message))?),
     };
+    let ros2 = match &raw.ros2 {
+        None => None,
+        Some(r) => r.validate("ros2").map_err(|e| invalid(&e.key, e.message))?,
+    };
     let health_period_s = raw.run.health_period_s.unwrap_or(10.0);
     if !(health_period_s.is_finite() && (0.1..=86_400.0).contains(&health_period_s)) {
         return Err(invalid(
@@ -419,6 +426,7 @@ fn validate(
         udp,
         rerun,
         mcap,
+        ros2,
         health_period_s,
     })
 }

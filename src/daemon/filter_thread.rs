@@ -26,7 +26,7 @@ use crate::daemon::estimators::{Estimates, EstimatorBank, FusionSettings};
 use crate::daemon::front_end::{ProcessCounters, Processor};
 use crate::daemon::identify_thread::{FitResult, Identifier};
 use crate::daemon::ring::{FullPolicy, RingConsumer};
-use crate::daemon::rows::{EstimateRow, Output};
+use crate::daemon::rows::{EstimateRow, GyroRow, Output};
 use crate::outputs::telemetry::{
     FilterHealth, FitTelemetry, VisualMsg, VisualProducer, VisualSample,
 };
@@ -65,6 +65,11 @@ pub struct FilterSettings {
     /// The UDP output: each sample's datagram leaves from here, right after its
     /// estimates (non-blocking sockets; see [`crate::outputs::udp::sender`]).
     pub udp: Option<crate::outputs::udp::UdpOutput>,
+    /// Send each sample's gyros to the output thread too ([`Output::Gyros`], for the MCAP
+    /// recording's raw topics).
+    pub raw_gyros: bool,
+    /// The ROS 2 publisher's queue (`[ros2]`): every sample, with its gyros.
+    pub ros2: Option<crate::outputs::ros2::Ros2Producer>,
     /// The output thread, unparked when it has work that should not wait (a closed board
     /// second, the channel half full, the end); plain samples wait for it.
     pub output_thread: Option<std::thread::Thread>,
@@ -264,8 +269,19 @@ fn run(
                     if let Some(u) = udp.as_mut() {
                         u.send(&crate::outputs::udp::UdpSample::from_rate_row(&row));
                     }
+                    let gyros = GyroRow {
+                        n_gyros: s.n_gyros as u8,
+                        valid_mask: s.valid_mask,
+                        gyro_body: s.gyro_body,
+                    };
+                    if let Some(p) = &settings.ros2 {
+                        p.push(crate::outputs::ros2::Ros2Sample { row, gyros });
+                    }
                     row.emitted_ns = crate::daemon::frame::host_now_ns();
                     send(Output::Sample(row), &mut output_drops);
+                    if settings.raw_gyros {
+                        send(Output::Gyros(gyros), &mut output_drops);
+                    }
                 }
                 if let Some(stats) = step.second {
                     send(

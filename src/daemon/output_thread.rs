@@ -117,6 +117,13 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
             m,
             settings.n_sources,
             settings.attitude,
+            settings.health.as_ref().map(|h| {
+                HealthTracker::new(
+                    h.sources.clone(),
+                    h.filter.clone(),
+                    crate::daemon::frame::host_now_ns(),
+                )
+            }),
         )?),
         None => None,
     };
@@ -209,7 +216,24 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
                     s.mcap_rows_lost += 1;
                 }
             }
+            Output::Gyros(g) => {
+                if let Some(m) = mcap.as_mut() {
+                    if let Err(e) = m.write_gyros(&g) {
+                        s.mcap_messages = m.messages;
+                        mcap = None;
+                        mcap_failed(&mut s, e);
+                    }
+                }
+            }
             Output::Second { source, stats } => {
+                if let Some(m) = mcap.as_mut() {
+                    let drops = settings.health.as_ref().and_then(|h| h.visual.as_ref());
+                    if let Err(e) = m.write_second(source, drops.map_or(0, |v| v.dropped())) {
+                        s.mcap_messages = m.messages;
+                        mcap = None;
+                        mcap_failed(&mut s, e);
+                    }
+                }
                 s.seconds += 1;
                 if settings.log_seconds
                     && settings.report_every > 0

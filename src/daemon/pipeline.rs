@@ -42,6 +42,8 @@ pub struct RunSummary {
     pub capture: Option<crate::daemon::capture::CaptureSummary>,
     pub udp: Option<crate::outputs::udp::UdpSummary>,
     pub rerun: Option<crate::outputs::telemetry::RerunSummary>,
+    /// The ROS 2 publisher (`[ros2]`), when it ran.
+    pub ros2: Option<crate::outputs::ros2::Ros2Summary>,
 }
 
 /// Outputs of a run.
@@ -83,6 +85,7 @@ struct Threads {
     /// The filter thread's counters (its loop passes feed the systemd watchdog).
     filter_health: Arc<crate::outputs::telemetry::FilterHealth>,
     rerun: Option<std::thread::JoinHandle<crate::outputs::telemetry::RerunSummary>>,
+    ros2: Option<std::thread::JoinHandle<crate::outputs::ros2::Ros2Summary>>,
 }
 
 fn start_threads(
@@ -125,6 +128,20 @@ fn start_threads(
         (None, None)
     };
     let filter_health = Arc::new(crate::outputs::telemetry::FilterHealth::default());
+    let (ros2_queue, ros2) = match &cfg.ros2 {
+        Some(r) => {
+            let (p, c) = crate::outputs::ros2::ros2_queue(r.queue_capacity, policy);
+            let ctx = crate::outputs::ros2::Ros2Context {
+                n_sources,
+                attitude: cfg.attitude.is_some(),
+                sources: counters.to_vec(),
+                filter: filter_health.clone(),
+            };
+            let h = crate::outputs::ros2::spawn(r, ctx, c).map_err(PipelineError::Setup)?;
+            (Some(p), Some(h))
+        }
+        None => (None, None),
+    };
     let mut producers = Vec::new();
     let mut consumers = Vec::new();
     for _ in 0..n_sources {
@@ -149,6 +166,11 @@ fn start_threads(
         }
         (None, FullPolicy::Wait) => (None, None),
     };
+    let mcap = {
+        let s = cfg.mcap.clone().unwrap_or_default();
+        outputs.mcap.clone().or(s.path.clone()).map(|p| (p, s))
+    };
+    let raw_gyros = mcap.as_ref().is_some_and(|(_, m)| m.raw_gyros);
     let sink = output_thread::spawn(
         rx,
         SinkSettings {
@@ -158,10 +180,7 @@ fn start_threads(
             report_every: (cfg.report_period_s.round() as u64).max(1),
             fusion: cfg.fusion.is_some(),
             attitude: cfg.attitude.is_some(),
-            mcap: {
-                let s = cfg.mcap.clone().unwrap_or_default();
-                outputs.mcap.clone().or(s.path.clone()).map(|p| (p, s))
-            },
+            mcap,
             health: Some(output_thread::HealthSettings {
                 sources: counters.to_vec(),
                 filter: filter_health.clone(),
@@ -187,6 +206,8 @@ fn start_threads(
             visual_period_s: 1.0 / rr.visual_rate_hz,
             health: Some(filter_health.clone()),
             udp,
+            raw_gyros,
+            ros2: ros2_queue,
             output_thread: Some(sink.thread().clone()),
         },
         tx,
@@ -201,6 +222,7 @@ fn start_threads(
         udp: udp_control,
         filter_health,
         rerun,
+        ros2,
     })
 }
 
@@ -209,15 +231,19 @@ type Joined = (
     SinkSummary,
     Option<crate::outputs::udp::UdpSummary>,
     Option<crate::outputs::telemetry::RerunSummary>,
+    Option<crate::outputs::ros2::Ros2Summary>,
 );
 
-/// Joins filter, output and Rerun threads, in the order the data flows (the Rerun
-/// thread ends when the filter and output threads have dropped their feeds).
-fn join(
-    filter: std::thread::JoinHandle<FilterSummary>,
-    sink: std::thread::JoinHandle<std::io::Result<SinkSummary>>,
-    rerun: Option<std::thread::JoinHandle<crate::outputs::telemetry::RerunSummary>>,
-) -> Result<Joined, PipelineError> {
+/// Joins filter, output, ROS 2 and Rerun threads, in the order the data flows (the Rerun
+/// and ROS 2 threads end when the filter and output threads have dropped their feeds).
+fn join(t: Threads) -> Result<Joined, PipelineError> {
+    let Threads {
+        filter,
+        sink,
+        rerun,
+        ros2,
+        ..
+    } = t;
     let mut f = filter
         .join()
         .map_err(|_| PipelineError::Setup("filter thread panicked".into()))?;
@@ -225,11 +251,18 @@ fn join(
         .join()
         .map_err(|_| PipelineError::Setup("output thread panicked".into()))??;
     let u = f.udp.take();
+    let ros2 = match ros2 {
+        Some(h) => Some(
+            h.join()
+                .map_err(|_| PipelineError::Setup("ROS 2 publisher thread panicked".into()))?,
+        ),
+        None => None,
+    };
     let r = match rerun {
         Some(h) => join_rerun(h)?,
         None => None,
     };
-    Ok((f, s, u, r))
+    Ok((f, s, u, r, ros2))
 }
 
 /// Longest the Rerun thread may take to close its sinks once its feed has ended.
@@ -268,14 +301,14 @@ pub fn replay(
     std::fs::metadata(dump)
         .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", dump.display())))?;
     let counters = Arc::new(SourceCounters::default());
-    let t = start_threads(
+    let mut t = start_threads(
         cfg,
         std::slice::from_ref(&counters),
         FullPolicy::Wait,
         outputs,
         None,
     )?;
-    let mut producers = t.producers;
+    let mut producers = std::mem::take(&mut t.producers);
     let Some(p) = producers.pop() else {
         return Err(PipelineError::Setup("no ring".into()));
     };
@@ -283,7 +316,7 @@ pub fn replay(
     let stop = AtomicBool::new(false);
     let res = replay_file(dump, &mut ingest, pacing, chunking, &stop);
     drop(ingest);
-    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.rerun)?;
+    let (filter, output, udp, rerun, ros2) = join(t)?;
     res?;
     Ok(RunSummary {
         sources: vec![counters.snapshot()],
@@ -293,6 +326,7 @@ pub fn replay(
         capture: None,
         udp,
         rerun,
+        ros2,
     })
 }
 
@@ -380,7 +414,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         .iter()
         .map(|_| Arc::new(SourceCounters::default()))
         .collect();
-    let t = start_threads(
+    let mut t = start_threads(
         cfg,
         &counters,
         FullPolicy::Drop,
@@ -396,7 +430,11 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
     let capture_tx = capture.as_ref().map(|(tx, _)| tx.clone());
     rt.block_on(async {
         let mut tasks = Vec::new();
-        for (i, (port, p)) in ports.iter().zip(t.producers).enumerate() {
+        for (i, (port, p)) in ports
+            .iter()
+            .zip(std::mem::take(&mut t.producers))
+            .enumerate()
+        {
             let mut tee = Tee {
                 ingest: Ingest::new(&port.port, i as u8, p, counters[i].clone()),
                 capture: capture_tx.clone(),
@@ -451,7 +489,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
     drop(capture_tx);
     drop(udp_handle);
     stop_board.store(true, Ordering::Relaxed);
-    let (filter, output, udp, rerun) = join(t.filter, t.sink, t.rerun)?;
+    let (filter, output, udp, rerun, ros2) = join(t)?;
     let capture = match capture {
         Some((tx, h)) => {
             drop(tx);
@@ -482,6 +520,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         capture,
         udp,
         rerun,
+        ros2,
     })
 }
 

@@ -33,11 +33,28 @@ pub struct EstimateRow {
     pub emitted_ns: u64,
 }
 
+/// The gyros of one sample, turned into the body frame by their mounting (the raw topics
+/// of the MCAP recording and the ROS 2 publisher, `crate::outputs::ros2_msgs`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GyroRow {
+    pub n_gyros: u8,
+    /// Bit `i`: gyro `i` is valid in this sample.
+    pub valid_mask: u16,
+    /// rad/s, body frame; only the first `n_gyros` are meaningful.
+    pub gyro_body: [[f64; 3]; vgyro_protocol::MAX_GYROS],
+}
+
 /// A message from the filter thread to the outputs.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Output {
     Sample(EstimateRow),
-    Second { source: u8, stats: SecondStats },
+    /// The gyros of the [`Output::Sample`] sent just before it (only when an output
+    /// records them: [`crate::daemon::filter_thread::FilterSettings::raw_gyros`]).
+    Gyros(GyroRow),
+    Second {
+        source: u8,
+        stats: SecondStats,
+    },
 }
 
 /// CSV header line (without newline); `fusion` adds the first-level estimators' columns,

@@ -4,23 +4,13 @@
 //! --mcap` reads it back.
 //!
 //! Topics (the prefix is `[mcap] topic_prefix`, default `/vgyro`; one set per board when a
-//! run reads several, under `<prefix>/board<k>`):
-//!
-//! - `<prefix>/imu`, `sensor_msgs/msg/Imu`: `angular_velocity` the Kalman virtual gyro
-//!   (or, with `[attitude]`, the rate corrected by the attitude level's residual bias: the
-//!   same choice as the replay CSV's `corrected_*`), its covariance the filter's own
-//!   variance on the diagonal; `orientation` body -> ENU from the attitude level with its
-//!   error covariance on the diagonal (rad^2), or `orientation_covariance[0] = -1` when
-//!   there is none (REP 145: not provided); `linear_acceleration` the board's
-//!   accelerometer, covariance unknown (all zero).
-//! - `<prefix>/average`, `geometry_msgs/msg/Vector3Stamped`: the plain average of the
-//!   valid gyros, rad/s, for comparison.
-//!
-//! Stamps: the board clock mapped to host time. The first sample of a board takes the
-//! host's wall-clock time at which its frame was received; every later one adds the board
-//! time elapsed since (the board's own clock, unwrapped, so the spacing of the stamps is
-//! the board's and not the host's jitter). MCAP `log_time` and `publish_time` are the same
-//! value. In a replay the first stamp is the replay's start.
+//! run reads several, under `<prefix>/board<k>`): `<prefix>/imu` (`sensor_msgs/msg/Imu`),
+//! `<prefix>/average` and, with `raw_gyros` (default on), `<prefix>/gyro<i>`
+//! (`geometry_msgs/msg/Vector3Stamped`), and `<prefix>/health`
+//! (`diagnostic_msgs/msg/DiagnosticArray`, one per board second of the first board, its
+//! stamp that second's last sample's). What each field holds, the stamps and the CDR are
+//! [`crate::outputs::ros2_msgs`], shared with the DDS publisher. MCAP `log_time` and
+//! `publish_time` are the stamp.
 //!
 //! Memory stays bounded in a long run, and a crash loses little: messages go into chunks
 //! (zstd) of at most `chunk_size_kib`, and a chunk is also closed and written out every
@@ -35,7 +25,9 @@
 //! `crate::import::cdr`.
 
 use crate::config::key::KeyError;
-use crate::daemon::rows::EstimateRow;
+use crate::daemon::rows::{EstimateRow, GyroRow};
+use crate::outputs::ros2_msgs::{self as msgs, HealthExtra, ImuRate, StampClock};
+use crate::outputs::telemetry::HealthTracker;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -50,6 +42,7 @@ pub struct McapConfigRaw {
     frame_id: Option<String>,
     chunk_size_kib: Option<u64>,
     flush_period_s: Option<f64>,
+    raw_gyros: Option<bool>,
 }
 
 /// Validated `[mcap]` settings (and those of `--mcap`).
@@ -63,6 +56,8 @@ pub struct McapSettings {
     pub chunk_size: u64,
     /// Board time between forced chunk ends, s.
     pub flush_period_s: f64,
+    /// Record `<prefix>/gyro<i>` per gyro.
+    pub raw_gyros: bool,
 }
 
 impl Default for McapSettings {
@@ -73,6 +68,7 @@ impl Default for McapSettings {
             frame_id: "vgyro".into(),
             chunk_size: 1 << 20,
             flush_period_s: 1.0,
+            raw_gyros: true,
         }
     }
 }
@@ -82,22 +78,8 @@ impl McapConfigRaw {
     pub fn validate(&self, prefix: &str) -> Result<McapSettings, KeyError> {
         let d = McapSettings::default();
         let key = |k: &str| format!("{prefix}.{k}");
-        let topic_prefix = self.topic_prefix.clone().unwrap_or(d.topic_prefix);
-        if !topic_prefix.starts_with('/')
-            || topic_prefix.len() < 2
-            || topic_prefix.ends_with('/')
-            || !topic_prefix
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/')
-        {
-            return Err(KeyError::new(
-                key("topic_prefix"),
-                format!(
-                    "`{topic_prefix}`: a ROS 2 name such as /vgyro (starts with /, letters, \
-                     digits, _ and /, no trailing /)"
-                ),
-            ));
-        }
+        let topic_prefix =
+            msgs::check_topic_prefix(&key("topic_prefix"), self.topic_prefix.as_deref())?;
         let frame_id = self.frame_id.clone().unwrap_or(d.frame_id);
         if frame_id.is_empty() || frame_id.contains('\0') {
             return Err(KeyError::new(key("frame_id"), "must be a non-empty name"));
@@ -122,139 +104,22 @@ impl McapConfigRaw {
             frame_id,
             chunk_size: kib * 1024,
             flush_period_s,
+            raw_gyros: self.raw_gyros.unwrap_or(d.raw_gyros),
         })
     }
 }
 
-// ------------------------------------------------------------------ CDR encoding
-
-/// A little-endian plain-CDR message under construction, in a buffer the writer reuses
-/// for every message (no allocation per row once it has grown).
-struct Cdr<'a>(&'a mut Vec<u8>);
-
-impl<'a> Cdr<'a> {
-    fn new(buf: &'a mut Vec<u8>) -> Self {
-        buf.clear();
-        buf.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
-        Cdr(buf)
-    }
-    /// Pads to a multiple of `n` counted from the byte after the encapsulation header.
-    fn align(&mut self, n: usize) {
-        while (self.0.len() - 4) % n != 0 {
-            self.0.push(0);
-        }
-    }
-    fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn i32(&mut self, v: i32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f64(&mut self, v: f64) {
-        self.align(8);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn f64s(&mut self, v: &[f64]) {
-        for &x in v {
-            self.f64(x);
-        }
-    }
-    fn string(&mut self, s: &str) {
-        self.u32(s.len() as u32 + 1);
-        self.0.extend_from_slice(s.as_bytes());
-        self.0.push(0);
-    }
-    /// `std_msgs/Header` with a stamp in ns since the UNIX epoch.
-    fn header(&mut self, stamp_ns: u64, frame_id: &str) {
-        self.i32((stamp_ns / 1_000_000_000).min(i32::MAX as u64) as i32);
-        self.u32((stamp_ns % 1_000_000_000) as u32);
-        self.string(frame_id);
-    }
-}
-
-/// The `sensor_msgs/msg/Imu` of one row into `buf` (see the module doc for the fields).
-fn imu_message(buf: &mut Vec<u8>, r: &EstimateRow, stamp_ns: u64, frame_id: &str, attitude: bool) {
-    let mut c = Cdr::new(buf);
-    c.header(stamp_ns, frame_id);
-    let a = &r.est.att;
-    let have_q = attitude && a.q.iter().all(|v| v.is_finite());
-    if have_q {
-        // geometry_msgs/Quaternion is x, y, z, w.
-        c.f64s(&[a.q[1], a.q[2], a.q[3], a.q[0]]);
-        let mut cov = [0.0; 9];
-        for i in 0..3 {
-            cov[4 * i] = a.cov_diag[i];
-        }
-        c.f64s(&cov);
-    } else {
-        c.f64s(&[0.0, 0.0, 0.0, 1.0]);
-        let mut cov = [0.0; 9];
-        cov[0] = -1.0;
-        c.f64s(&cov);
-    }
-    let (rate, std) = if attitude && a.corrected.iter().all(|v| v.is_finite()) {
-        (a.corrected, r.est.fused_std)
-    } else {
-        (r.est.fused, r.est.fused_std)
-    };
-    c.f64s(&rate);
-    let mut cov = [0.0; 9];
-    for i in 0..3 {
-        cov[4 * i] = std[i] * std[i];
-    }
-    if !rate.iter().all(|v| v.is_finite()) {
-        cov[0] = -1.0;
-    }
-    c.f64s(&cov);
-    c.f64s(&r.accel);
-    c.f64s(&[0.0; 9]);
-}
-
-/// The `geometry_msgs/msg/Vector3Stamped` of the plain average into `buf`.
-fn average_message(buf: &mut Vec<u8>, r: &EstimateRow, stamp_ns: u64, frame_id: &str) {
-    let mut c = Cdr::new(buf);
-    c.header(stamp_ns, frame_id);
-    c.f64s(&r.average);
-}
-
-const SEP: &str =
-    "================================================================================\n";
-
-const HEADER_DEF: &str = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n";
-const TIME_DEF: &str = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n";
-const VECTOR3_DEF: &str = "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n";
-
-/// `ros2msg` schema text of `sensor_msgs/msg/Imu` with its dependencies.
-fn imu_schema() -> String {
-    format!(
-        "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\n\
-         float64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\n\
-         float64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n\
-         float64[9] linear_acceleration_covariance\n\
-         {SEP}{HEADER_DEF}{SEP}{TIME_DEF}{SEP}MSG: geometry_msgs/Quaternion\n\
-         float64 x\nfloat64 y\nfloat64 z\nfloat64 w\n{SEP}{VECTOR3_DEF}"
-    )
-}
-
-/// `ros2msg` schema text of `geometry_msgs/msg/Vector3Stamped`.
-fn vector3_stamped_schema() -> String {
-    format!(
-        "std_msgs/Header header\ngeometry_msgs/Vector3 vector\n\
-         {SEP}{HEADER_DEF}{SEP}{TIME_DEF}{SEP}{VECTOR3_DEF}"
-    )
-}
-
 // ------------------------------------------------------------------ the writer
 
-/// Per board: its channels and the anchor of its stamps.
+/// Per board: its channels and its stamps.
 struct Board {
     imu: u16,
     average: u16,
-    /// (board time us, host wall-clock ns) of its first sample.
-    anchor: Option<(u64, u64)>,
+    gyros: BTreeMap<usize, u16>,
+    clock: StampClock,
     seq: u32,
+    /// Stamp and sequence number of its latest row (its gyros and the health take them).
+    last: Option<(u64, u32)>,
 }
 
 /// The recording, written on the output thread.
@@ -264,8 +129,13 @@ pub struct McapOut {
     settings: McapSettings,
     attitude: bool,
     imu_schema: u16,
-    average_schema: u16,
+    vector3_schema: u16,
+    health_channel: u16,
+    health: Option<HealthTracker>,
     boards: BTreeMap<u8, Board>,
+    /// The board of the latest row, and whether it had an attitude.
+    last_source: Option<u8>,
+    last_attitude: bool,
     n_sources: usize,
     /// Board time (us) of the last forced chunk end.
     last_flush_us: Option<u64>,
@@ -280,12 +150,14 @@ fn mcap_err(path: &Path, e: impl std::fmt::Display) -> std::io::Error {
 }
 
 impl McapOut {
-    /// Creates `path` (replacing a file there), ROS 2 profile, zstd chunks.
+    /// Creates `path` (replacing a file there), ROS 2 profile, zstd chunks. `health` gives
+    /// the counters of the `<prefix>/health` messages (none without it).
     pub fn create(
         path: &Path,
         settings: &McapSettings,
         n_sources: usize,
         attitude: bool,
+        health: Option<HealthTracker>,
     ) -> std::io::Result<McapOut> {
         let file = File::create(path)
             .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
@@ -296,14 +168,19 @@ impl McapOut {
             .chunk_size(Some(settings.chunk_size))
             .create(BufWriter::new(file))
             .map_err(|e| mcap_err(path, e))?;
-        let imu_schema = w
-            .add_schema("sensor_msgs/msg/Imu", "ros2msg", imu_schema().as_bytes())
-            .map_err(|e| mcap_err(path, e))?;
-        let average_schema = w
-            .add_schema(
-                "geometry_msgs/msg/Vector3Stamped",
-                "ros2msg",
-                vector3_stamped_schema().as_bytes(),
+        let mut schema = |t: &msgs::MsgType| {
+            w.add_schema(t.ros, "ros2msg", (t.schema)().as_bytes())
+                .map_err(|e| mcap_err(path, e))
+        };
+        let imu_schema = schema(&msgs::IMU)?;
+        let vector3_schema = schema(&msgs::VECTOR3_STAMPED)?;
+        let health_schema = schema(&msgs::DIAGNOSTIC_ARRAY)?;
+        let health_channel = w
+            .add_channel(
+                health_schema,
+                &format!("{}/health", settings.topic_prefix),
+                "cdr",
+                &BTreeMap::new(),
             )
             .map_err(|e| mcap_err(path, e))?;
         Ok(McapOut {
@@ -312,8 +189,12 @@ impl McapOut {
             settings: settings.clone(),
             attitude,
             imu_schema,
-            average_schema,
+            vector3_schema,
+            health_channel,
+            health,
             boards: BTreeMap::new(),
+            last_source: None,
+            last_attitude: false,
             n_sources,
             last_flush_us: None,
             messages: 0,
@@ -321,74 +202,61 @@ impl McapOut {
         })
     }
 
-    /// The topic of `name` for board `source`.
-    pub fn topic(prefix: &str, n_sources: usize, source: u8, name: &str) -> String {
-        if n_sources > 1 {
-            format!("{prefix}/board{source}/{name}")
-        } else {
-            format!("{prefix}/{name}")
-        }
+    fn channel(&mut self, schema: u16, source: u8, name: &str) -> std::io::Result<u16> {
+        let topic = msgs::topic(&self.settings.topic_prefix, self.n_sources, source, name);
+        self.w
+            .add_channel(schema, &topic, "cdr", &BTreeMap::new())
+            .map_err(|e| mcap_err(&self.path, e))
     }
 
     fn board(&mut self, source: u8) -> std::io::Result<&mut Board> {
         if !self.boards.contains_key(&source) {
-            let none = BTreeMap::new();
-            let p = &self.settings.topic_prefix;
-            let imu_topic = Self::topic(p, self.n_sources, source, "imu");
-            let avg_topic = Self::topic(p, self.n_sources, source, "average");
-            let imu = self
-                .w
-                .add_channel(self.imu_schema, &imu_topic, "cdr", &none)
-                .map_err(|e| mcap_err(&self.path, e))?;
-            let average = self
-                .w
-                .add_channel(self.average_schema, &avg_topic, "cdr", &none)
-                .map_err(|e| mcap_err(&self.path, e))?;
+            let imu = self.channel(self.imu_schema, source, "imu")?;
+            let average = self.channel(self.vector3_schema, source, "average")?;
             self.boards.insert(
                 source,
                 Board {
                     imu,
                     average,
-                    anchor: None,
+                    gyros: BTreeMap::new(),
+                    clock: StampClock::default(),
                     seq: 0,
+                    last: None,
                 },
             );
         }
         Ok(self.boards.get_mut(&source).expect("inserted above"))
     }
 
+    /// Writes `self.buf` on `channel_id`.
+    fn put(&mut self, channel_id: u16, sequence: u32, stamp: u64) -> std::io::Result<()> {
+        let header = ::mcap::records::MessageHeader {
+            channel_id,
+            sequence,
+            log_time: stamp,
+            publish_time: stamp,
+        };
+        self.w
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| mcap_err(&self.path, e))?;
+        self.messages += 1;
+        Ok(())
+    }
+
     /// Writes the messages of one row.
     pub fn write(&mut self, r: &EstimateRow) -> std::io::Result<()> {
         let b = self.board(r.source)?;
-        let (t0_us, wall0_ns) = *b
-            .anchor
-            .get_or_insert_with(|| (r.t_board_us, crate::outputs::udp::host_unix_ns(r.host_ns)));
-        let stamp = wall0_ns + r.t_board_us.saturating_sub(t0_us) * 1000;
+        let stamp = b.clock.stamp(r.t_board_us, r.host_ns);
         let (imu, average, sequence) = (b.imu, b.average, b.seq);
         b.seq = b.seq.wrapping_add(1);
-        for channel_id in [imu, average] {
-            if channel_id == imu {
-                imu_message(
-                    &mut self.buf,
-                    r,
-                    stamp,
-                    &self.settings.frame_id,
-                    self.attitude,
-                );
-            } else {
-                average_message(&mut self.buf, r, stamp, &self.settings.frame_id);
-            }
-            let header = ::mcap::records::MessageHeader {
-                channel_id,
-                sequence,
-                log_time: stamp,
-                publish_time: stamp,
-            };
-            self.w
-                .write_to_known_channel(&header, &self.buf)
-                .map_err(|e| mcap_err(&self.path, e))?;
-            self.messages += 1;
-        }
+        b.last = Some((stamp, sequence));
+        self.last_source = Some(r.source);
+        self.last_attitude = r.est.att.q.iter().all(|v| v.is_finite());
+        let frame_id = &self.settings.frame_id;
+        msgs::imu_message(&mut self.buf, r, stamp, frame_id, ImuRate::Corrected);
+        self.put(imu, sequence, stamp)?;
+        msgs::vector3_stamped(&mut self.buf, &r.average, stamp, &self.settings.frame_id);
+        self.put(average, sequence, stamp)?;
         let period_us = (self.settings.flush_period_s * 1e6) as u64;
         match self.last_flush_us {
             None => self.last_flush_us = Some(r.t_board_us),
@@ -399,6 +267,59 @@ impl McapOut {
             Some(_) => {}
         }
         Ok(())
+    }
+
+    /// Writes the gyros of the row written last (`raw_gyros`), with its stamp.
+    pub fn write_gyros(&mut self, g: &GyroRow) -> std::io::Result<()> {
+        if !self.settings.raw_gyros {
+            return Ok(());
+        }
+        let Some(source) = self.last_source else {
+            return Ok(());
+        };
+        let Some((stamp, sequence)) = self.boards.get(&source).and_then(|b| b.last) else {
+            return Ok(());
+        };
+        for (i, v) in msgs::valid_gyros(g) {
+            let known = self
+                .boards
+                .get(&source)
+                .and_then(|b| b.gyros.get(&i).copied());
+            let ch = match known {
+                Some(c) => c,
+                None => {
+                    let c = self.channel(self.vector3_schema, source, &format!("gyro{i}"))?;
+                    self.board(source)?.gyros.insert(i, c);
+                    c
+                }
+            };
+            msgs::vector3_stamped(&mut self.buf, v, stamp, &self.settings.frame_id);
+            self.put(ch, sequence, stamp)?;
+        }
+        Ok(())
+    }
+
+    /// A board second of `source` closed: the health message, once per second of the
+    /// first board (`visual_drops`: the viewer feed's drops so far).
+    pub fn write_second(&mut self, source: u8, visual_drops: u64) -> std::io::Result<()> {
+        let first = self.boards.keys().next().copied();
+        let Some(tracker) = self.health.as_mut() else {
+            return Ok(());
+        };
+        let Some((stamp, sequence)) = self.boards.get(&source).and_then(|b| b.last) else {
+            return Ok(());
+        };
+        if first != Some(source) {
+            return Ok(());
+        }
+        let snap = tracker.snapshot(crate::daemon::frame::host_now_ns(), visual_drops);
+        let extra = HealthExtra {
+            outputs: &[],
+            attitude: self.attitude.then_some(self.last_attitude),
+            no_visual: false,
+        };
+        msgs::diagnostic_array(&mut self.buf, &snap, &extra, stamp, &self.settings.frame_id);
+        self.put(self.health_channel, sequence, stamp)
     }
 
     /// Writes the last chunk, the summary and the footer.
@@ -413,39 +334,6 @@ impl McapOut {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::daemon::estimators::Estimates;
-
-    fn row() -> EstimateRow {
-        let mut est = Estimates::NAN;
-        est.fused = [0.1, -0.2, 0.3];
-        est.fused_std = [0.01, 0.02, 0.03];
-        EstimateRow {
-            source: 0,
-            t_s: 0.0,
-            t_board_us: 5_000,
-            host_ns: 1,
-            seq: 0,
-            average: [0.11, -0.21, 0.31],
-            est,
-            accel: [0.0, 0.0, 9.81],
-            n_valid: 3,
-            gap: false,
-            emitted_ns: 2,
-        }
-    }
-
-    #[test]
-    fn the_imu_message_reads_back_with_the_import_s_cdr_reader() {
-        let r = row();
-        let mut m = Vec::new();
-        imu_message(&mut m, &r, 1_700_000_000_123_456_789, "vgyro", false);
-        let back = crate::import::cdr::decode_imu(&m).expect("decodes");
-        assert_eq!(back.stamp_sec, 1_700_000_000);
-        assert_eq!(back.stamp_nanosec, 123_456_789);
-        assert_eq!(back.frame_id, "vgyro");
-        assert_eq!(back.angular_velocity, r.est.fused);
-        assert_eq!(back.linear_acceleration, r.accel);
-    }
 
     #[test]
     fn bad_keys_name_themselves() {

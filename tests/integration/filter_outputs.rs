@@ -66,6 +66,8 @@ impl Rig {
                 visual_period_s: 1.0,
                 health: Some(health.clone()),
                 udp: Some(u),
+                raw_gyros: false,
+                ros2: None,
                 output_thread: None,
             },
             tx,
@@ -119,7 +121,7 @@ fn rows(rx: &crossbeam_channel::Receiver<Output>) -> Vec<EstimateRow> {
     rx.try_iter()
         .filter_map(|m| match m {
             Output::Sample(r) => Some(r),
-            Output::Second { .. } => None,
+            Output::Second { .. } | Output::Gyros(_) => None,
         })
         .collect()
 }

@@ -38,6 +38,8 @@ mod online_pipeline;
 mod online_retune;
 mod replay_golden;
 mod rerun_rrd;
+#[cfg(feature = "ros2")]
+mod ros2_dds;
 mod sim_model;
 mod stable32;
 mod udp_output;

@@ -4,7 +4,9 @@
 //! - a replay of the moving N = 8 dump (dropped frames, both levels) records one
 //!   `sensor_msgs/msg/Imu` and one `Vector3Stamped` per CSV row, with the CSV's numbers
 //!   bit for bit (corrected rate, filter variance, quaternion in x y z w order, attitude
-//!   variance, plain average) and stamps spaced exactly by the board clock;
+//!   variance, plain average) and stamps spaced exactly by the board clock; per row one
+//!   `Vector3Stamped` per valid gyro (none for an invalid one) whose mean is the plain
+//!   average, and a `diagnostic_msgs/msg/DiagnosticArray` per board second;
 //! - `vgyro import --mcap` of the recording, replayed, gives back the recorded rate to
 //!   within one count of the import's quantisation;
 //! - a daemon killed with SIGKILL mid-run leaves a file whose chunks up to the last one it
@@ -171,6 +173,63 @@ fn a_replay_s_recording_holds_the_csv_s_numbers() {
         with_attitude > rows.len() / 2,
         "{with_attitude} rows with an attitude"
     );
+
+    // The raw gyros: per row, one per valid gyro, their mean the plain average.
+    let mut per_stamp: HashMap<i128, Vec<Vec<f64>>> = HashMap::new();
+    for m in msgs.iter().filter(|m| {
+        m["topic"]
+            .as_str()
+            .is_some_and(|t| t.starts_with("/vgyro/gyro"))
+    }) {
+        assert_eq!(m["schema"], "geometry_msgs/msg/Vector3Stamped");
+        per_stamp
+            .entry(stamp_ns(m))
+            .or_default()
+            .push(nums(&m["v"]));
+    }
+    let mut partial = 0;
+    for (k, r) in rows.iter().enumerate() {
+        let g = per_stamp
+            .get(&stamp_ns(imu[k]))
+            .cloned()
+            .unwrap_or_default();
+        let n_valid = col(r, "n_valid") as usize;
+        assert_eq!(g.len(), n_valid, "row {k}: one message per valid gyro");
+        if n_valid < 8 {
+            partial += 1;
+        }
+        if n_valid == 0 {
+            continue;
+        }
+        for (i, ax) in ["x", "y", "z"].iter().enumerate() {
+            let mean = g.iter().map(|v| v[i]).sum::<f64>() / g.len() as f64;
+            let av = col(r, &format!("average_{ax}_rad_s"));
+            assert!(
+                (mean - av).abs() <= 1e-12 * av.abs().max(1e-3),
+                "row {k}: gyro mean {mean} vs average {av} ({ax})"
+            );
+        }
+    }
+    assert!(
+        partial > 0,
+        "no row with a gyro left out (the dump saturates one)"
+    );
+
+    // Health: one per board second, with the counters.
+    let health: Vec<&Value> = msgs
+        .iter()
+        .filter(|m| m["topic"] == "/vgyro/health")
+        .collect();
+    assert!(
+        (9..=11).contains(&health.len()),
+        "{} health messages",
+        health.len()
+    );
+    assert_eq!(health[0]["schema"], "diagnostic_msgs/msg/DiagnosticArray");
+    let last = &health[health.len() - 1]["status"];
+    assert_eq!(last[0]["name"], "vgyro: input");
+    assert_eq!(last[2]["values"]["attitude"], "estimating");
+    assert!(last[0]["values"].get("garbage_bytes").is_some());
 }
 
 #[test]
@@ -285,5 +344,13 @@ fn a_killed_daemon_leaves_a_readable_recording() {
         "{imu} Imu messages decoded ({n} in all; {})",
         v["ended"]
     );
-    assert_eq!(n, 2 * imu, "every Imu has its average");
+    let topic = |t: &str| v["topics"][t].as_u64().unwrap_or(0);
+    assert_eq!(topic("/vgyro/average"), imu, "every Imu has its average");
+    // N = 3, all valid: every Imu has its gyros (the last row's may be cut off).
+    for i in 0..3 {
+        let g = topic(&format!("/vgyro/gyro{i}"));
+        assert!(g + 1 >= imu && g <= imu, "gyro{i}: {g} of {imu}");
+    }
+    assert!(topic("/vgyro/health") >= 2, "{}", v["topics"]);
+    assert!(n >= 5 * imu, "{n} messages");
 }

@@ -6,6 +6,9 @@
                                reader); floats as their IEEE 754 bits
     read_mcap.py stream FILE   the records of a possibly truncated file, streamed; decodes
                                every message until the data ends, and says how it ended
+
+Topics: <prefix>/imu (sensor_msgs/msg/Imu), <prefix>/average and <prefix>/gyro<i>
+(geometry_msgs/msg/Vector3Stamped), <prefix>/health (diagnostic_msgs/msg/DiagnosticArray).
 """
 import json
 import struct
@@ -32,6 +35,19 @@ def fields(topic, m):
             "w": bits([m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z]),
             "w_cov": bits(m.angular_velocity_covariance),
             "a": bits([m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z]),
+        }
+    if topic.endswith("/health"):
+        return {
+            "stamp": [m.header.stamp.sec, m.header.stamp.nanosec],
+            "status": [
+                {
+                    "level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
+                    "name": s.name,
+                    "message": s.message,
+                    "values": {kv.key: kv.value for kv in s.values},
+                }
+                for s in m.status
+            ],
         }
     return {
         "stamp": [m.header.stamp.sec, m.header.stamp.nanosec],

@@ -1,0 +1,190 @@
+//! ROS 2 publishing over DDS (`[ros2]`, off by default): the virtual gyro as
+//! `sensor_msgs/msg/Imu` on `rt<prefix>/imu`, each gyro on `rt<prefix>/gyro<i>`, and a
+//! `diagnostic_msgs/msg/DiagnosticArray` on `rt<prefix>/health` every
+//! `health_period_s` (1 s), for any ROS 2 node or DDS participant on the network, with no
+//! ROS installation on this host. The messages (fields, covariances, stamps) are
+//! [`crate::outputs::ros2_msgs`], the same bytes the MCAP recording holds.
+//!
+//! The DDS side is RustDDS (Atostek's RTPS implementation in Rust,
+//! <https://github.com/Atostek/RustDDS>), on the publisher's own thread
+//! (`publisher.rs`, the `ros2` cargo feature): the filter thread only hands each sample to
+//! a bounded queue ([`Ros2Producer::push`]; full, the sample is dropped and counted in
+//! the run summary and the health message, like the viewer feed; a replay waits
+//! instead). Topic names follow the ROS 2 DDS mapping (`rt` before the ROS name, types as
+//! `pkg::msg::dds_::Name_`, ROS 2 design article "Topic and Service name mapping to DDS").
+//! QoS by default is the sensor-data profile: best effort, keep last 5, volatile.
+
+pub mod config;
+#[cfg(feature = "ros2")]
+mod publisher;
+
+pub use config::{Reliability, Ros2ConfigRaw, Ros2Settings};
+
+use crate::daemon::ring::FullPolicy;
+use crate::daemon::rows::{EstimateRow, GyroRow};
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// One sample for the publisher.
+#[derive(Clone, Copy, Debug)]
+pub struct Ros2Sample {
+    pub row: EstimateRow,
+    pub gyros: GyroRow,
+}
+
+/// The filter thread's end of the publisher's queue.
+#[derive(Debug)]
+pub struct Ros2Producer {
+    tx: Sender<Ros2Sample>,
+    dropped: Arc<AtomicU64>,
+    policy: FullPolicy,
+}
+
+impl Ros2Producer {
+    /// Queues a sample: dropped and counted when the queue is full (live), or waits for
+    /// room (replay). A publisher that has ended takes nothing: that is counted too.
+    pub fn push(&self, s: Ros2Sample) {
+        let lost = match self.policy {
+            FullPolicy::Drop => match self.tx.try_send(s) {
+                Ok(()) => false,
+                Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => true,
+            },
+            FullPolicy::Wait => self.tx.send(s).is_err(),
+        };
+        if lost {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// The publisher's end.
+pub struct Ros2Consumer {
+    rx: Receiver<Ros2Sample>,
+    dropped: Arc<AtomicU64>,
+}
+
+/// The queue between the filter thread and the publisher.
+pub fn ros2_queue(capacity: usize, policy: FullPolicy) -> (Ros2Producer, Ros2Consumer) {
+    let (tx, rx) = crossbeam_channel::bounded(capacity.max(1));
+    let dropped = Arc::new(AtomicU64::new(0));
+    (
+        Ros2Producer {
+            tx,
+            dropped: dropped.clone(),
+            policy,
+        },
+        Ros2Consumer { rx, dropped },
+    )
+}
+
+/// What the publisher did.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Ros2Summary {
+    /// DDS samples written (Imu, gyros and health).
+    pub samples_written: u64,
+    /// Filter samples the queue dropped (full).
+    pub queue_drops: u64,
+    /// Writes RustDDS refused, and the first refusal.
+    pub write_errors: u64,
+    pub first_write_error: Option<String>,
+}
+
+/// What the publisher needs besides its settings.
+pub struct Ros2Context {
+    pub n_sources: usize,
+    /// The filter runs the attitude level (the health message says whether it estimates).
+    pub attitude: bool,
+    pub sources: Vec<Arc<crate::daemon::source::ingest::SourceCounters>>,
+    pub filter: Arc<crate::outputs::telemetry::FilterHealth>,
+}
+
+/// Starts the publisher: its DDS participant, topics and writers are set up before this
+/// returns, so a bad setting fails the start.
+#[cfg(feature = "ros2")]
+pub fn spawn(
+    settings: &Ros2Settings,
+    ctx: Ros2Context,
+    queue: Ros2Consumer,
+) -> Result<std::thread::JoinHandle<Ros2Summary>, String> {
+    publisher::spawn(settings.clone(), ctx, queue)
+}
+
+/// Without the `ros2` feature a `[ros2]` table is an error, not silence.
+#[cfg(not(feature = "ros2"))]
+pub fn spawn(
+    _settings: &Ros2Settings,
+    _ctx: Ros2Context,
+    _queue: Ros2Consumer,
+) -> Result<std::thread::JoinHandle<Ros2Summary>, String> {
+    Err(
+        "[ros2]: this vgyro was built without the `ros2` feature (cargo build --features ros2)"
+            .into(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ctx() -> Ros2Context {
+        Ros2Context {
+            n_sources: 1,
+            attitude: false,
+            sources: Vec::new(),
+            filter: Arc::default(),
+        }
+    }
+
+    #[test]
+    fn a_full_live_queue_drops_and_counts() {
+        let (p, c) = ros2_queue(16, FullPolicy::Drop);
+        let s = Ros2Sample {
+            row: crate::daemon::rows::EstimateRow {
+                source: 0,
+                t_s: 0.0,
+                t_board_us: 0,
+                host_ns: 0,
+                seq: 0,
+                average: [0.0; 3],
+                est: crate::daemon::estimators::Estimates::NAN,
+                accel: [0.0; 3],
+                n_valid: 0,
+                gap: false,
+                emitted_ns: 0,
+            },
+            gyros: GyroRow::default(),
+        };
+        for _ in 0..20 {
+            p.push(s);
+        }
+        assert_eq!(c.rx.len(), 16);
+        assert_eq!(c.dropped.load(Ordering::Relaxed), 4);
+    }
+
+    #[cfg(not(feature = "ros2"))]
+    #[test]
+    fn without_the_feature_the_table_is_an_error_that_says_how_to_get_it() {
+        let (_p, c) = ros2_queue(16, FullPolicy::Drop);
+        let e = spawn(&Ros2Settings::default(), ctx(), c).expect_err("no DDS in this build");
+        assert!(e.contains("--features ros2"), "{e}");
+    }
+
+    #[cfg(feature = "ros2")]
+    #[test]
+    fn a_publisher_starts_and_ends_with_its_queue() {
+        let (p, c) = ros2_queue(16, FullPolicy::Drop);
+        let settings = Ros2Settings {
+            // A domain no test subscribes to; loopback only.
+            domain_id: 231,
+            interfaces: vec![std::net::Ipv4Addr::LOCALHOST.into()],
+            ..Ros2Settings::default()
+        };
+        let h = spawn(&settings, ctx(), c).expect("starts");
+        drop(p);
+        let s = h.join().expect("joins");
+        // The health message at the end.
+        assert_eq!(s.samples_written, 1);
+        assert_eq!(s.queue_drops, 0);
+    }
+}

@@ -15,10 +15,11 @@ CPU over the whole run and over its last 10 minutes, RSS at the end and its peak
 
 With --ros2 the daemon also publishes over DDS (`[ros2]`, loopback only) to a Cyclone DDS
 subscriber (tests/integration/ros2_dds/subscribe.py, a separate process whose CPU is not
-counted), and the latency board frame -> Imu sample received is printed at the end: the
-sample's stamp is the board clock mapped to the host's receive time of the first frame
-(src/outputs/ros2_msgs.rs), so receive time minus stamp is the latency plus the board
-clock's drift since the start (the simulated board's clock is the host's).
+counted), and the latency of the Imu samples is printed at the end in its two parts, each
+on one host clock: board frame received -> DDS write done (the publisher's own health
+message, `output_lag_p99_ms` of its `vgyro: outputs` status, p99 per second; the worst
+second is printed) and DDS write -> sample received by the subscriber (its RTPS source
+timestamp against its receive time, every sample: p50, p99, max).
 
     python3 bench/soak.py [--minutes 60] [--every 60] [--bin target/release/vgyro] [--ros2]
 """
@@ -184,12 +185,17 @@ def main():
           f"exit {daemon.returncode}; files in {d}")
     if sub is not None:
         import json
-        got = json.loads(sub.communicate(timeout=60)[0])
-        lat = sorted((m["recv"] - m["stamp"]) / 1e6 for m in got["imu"])
+        got = json.loads(sub.communicate(timeout=120)[0])
+        lat = sorted((m["recv"] - m["sent"]) / 1e6 for m in got["imu"])
         pick = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))]
+        lags = [float(s["values"]["output_lag_p99_ms"]) for h in got["health"]
+                for s in h["status"] if s["name"] == "vgyro: outputs"
+                and s["values"]["output_lag_p99_ms"] != "nan"]
+        lags.sort()
         print(f"ros2: {len(lat)} Imu received, {sum(len(got[f'gyro{i}']) for i in range(3))} "
-              f"gyro samples, {len(got['health'])} health; latency board frame -> sample "
-              f"received p50 {pick(0.5):.3f} ms, p99 {pick(0.99):.3f} ms, "
+              f"gyro samples, {len(got['health'])} health; frame received -> DDS write p99 "
+              f"per second: median {lags[len(lags) // 2]:.3f} ms, worst {lags[-1]:.3f} ms; "
+              f"DDS write -> sample received p50 {pick(0.5):.3f} ms, p99 {pick(0.99):.3f} ms, "
               f"max {lat[-1]:.3f} ms")
 
 

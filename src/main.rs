@@ -47,9 +47,14 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    // RustDDS (`[ros2]`) logs every discovery step it retries at warn level, several a
+    // second while a peer is only reachable by loopback; its write errors reach the log
+    // and the summary through the publisher anyway. `RUST_LOG=rustdds=warn` shows them.
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .or_else(|_| tracing_subscriber::EnvFilter::try_new(&cli.log_level))
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .or_else(|_| {
+            tracing_subscriber::EnvFilter::try_new(format!("{},rustdds=off", cli.log_level))
+        })
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,rustdds=off"));
     // Colour only on a terminal, and never with NO_COLOR set (https://no-color.org): a
     // log file or the systemd journal gets plain text.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr())

@@ -9,8 +9,9 @@ tests/integration/ros2_dds.rs and the cost measurement in the README's ROS 2 sec
 Subscribes to `rt<prefix>/imu`, `rt<prefix>/gyro<i>` (i < N) and `rt<prefix>/health`
 (sensor-data QoS: best effort, keep last), prints `ready` on stderr once its readers
 exist, and ends `idle-s` after the last sample (or at `timeout-s`); then prints JSON on
-stdout: every sample with its receive time (ns since the UNIX epoch), floats as their
-IEEE 754 bits so JSON carries them exactly.
+stdout: every sample with its receive time (ns since the UNIX epoch; an Imu also with its
+DDS source timestamp, when vgyro wrote it), floats as their IEEE 754 bits so JSON carries
+them exactly.
 
 Discovery over loopback without multicast: run with CYCLONEDDS_URI naming a config that
 sets the `lo` interface, AllowMulticast false and the peer 127.0.0.1
@@ -138,12 +139,16 @@ def main():
         for name, r in readers.items():
             for m in r.take(N=1000):
                 recv = time.time_ns()
+                if not hasattr(m, "header"):
+                    continue  # an InvalidSample: the writer went away
                 got = True
                 if name == "imu":
                     out[name].append(
                         {
                             "stamp": stamp(m.header),
                             "recv": recv,
+                            # vgyro's DDS write time (RTPS source timestamp), same clock.
+                            "sent": m.sample_info.source_timestamp,
                             "frame_id": m.header.frame_id,
                             "q": bits(
                                 [m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w]

@@ -120,7 +120,9 @@ impl Dds {
 
     /// Writes what `self.buf` holds.
     fn write(summary: &mut Ros2Summary, buf: &[u8], w: &Writer) {
-        match w.write(Encoded(Bytes::copy_from_slice(&buf[4..])), None) {
+        // The source timestamp (RTPS INFO_TS) lets a subscriber see when it was written.
+        let now = Some(rustdds::Timestamp::now());
+        match w.write(Encoded(Bytes::copy_from_slice(&buf[4..])), now) {
             Ok(()) => summary.samples_written += 1,
             Err(e) => {
                 if summary.write_errors == 0 {

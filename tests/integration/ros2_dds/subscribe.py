@@ -24,12 +24,13 @@ import sys
 import time
 from dataclasses import dataclass
 
-from cyclonedds.core import Policy, Qos
+from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl import types as t
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
+from cyclonedds.util import duration
 
 
 @dataclass
@@ -127,6 +128,10 @@ def main():
         readers[f"gyro{i}"] = DataReader(
             dp, Topic(dp, f"rt{a.prefix}/gyro{i}", Vector3Stamped_), qos=qos
         )
+    # Woken by data (a wait set), so the receive time is not a polling period late.
+    ws = WaitSet(dp)
+    for r in readers.values():
+        ws.attach(ReadCondition(r, SampleState.NotRead | ViewState.Any | InstanceState.Any))
     print("ready", file=sys.stderr, flush=True)
     out = {k: [] for k in readers}
     t0 = time.monotonic()
@@ -179,7 +184,7 @@ def main():
         if got:
             last = time.monotonic()
         else:
-            time.sleep(0.002)
+            ws.wait(duration(milliseconds=50))
     json.dump(out, sys.stdout)
 
 

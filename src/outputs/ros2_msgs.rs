@@ -456,9 +456,11 @@ mod tests {
 
     #[test]
     fn only_valid_gyros_are_listed() {
-        let mut g = GyroRow::default();
-        g.n_gyros = 3;
-        g.valid_mask = 0b101;
+        let mut g = GyroRow {
+            n_gyros: 3,
+            valid_mask: 0b101,
+            ..GyroRow::default()
+        };
         g.gyro_body[2] = [1.0, 2.0, 3.0];
         let v: Vec<usize> = valid_gyros(&g).map(|(i, _)| i).collect();
         assert_eq!(v, vec![0, 2]);

@@ -50,36 +50,6 @@ fn read(py: &str, mode: &str, file: &Path) -> Value {
     serde_json::from_slice(&out.stdout).expect("JSON")
 }
 
-/// The CSV as a header index and rows of numbers (`NaN` stays NaN).
-fn csv(path: &Path) -> (HashMap<String, usize>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).expect("csv");
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .enumerate()
-        .map(|(i, h)| (h.to_string(), i))
-        .collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|c| c.parse().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect();
-    (header, rows)
-}
-
-/// Floats the reader sent as their IEEE 754 bits (exact through JSON).
-fn nums(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| f64::from_bits(x.as_i64().expect("bits") as u64))
-        .collect()
-}
-
 fn stamp_ns(m: &Value) -> i128 {
     let s = m["stamp"].as_array().expect("stamp");
     let part = |i: usize| i128::from(s[i].as_i64().expect("integer"));
@@ -109,7 +79,7 @@ fn a_replay_s_recording_holds_the_csv_s_numbers() {
         "--mcap",
         out_mcap.to_str().unwrap_or_default(),
     ]);
-    let (h, rows) = csv(&out_csv);
+    let (h, rows) = common::csv_numbers(&out_csv);
     let v = read(&py, "full", &out_mcap);
     let msgs = v["messages"].as_array().expect("messages");
     let imu: Vec<&Value> = msgs.iter().filter(|m| m["topic"] == "/vgyro/imu").collect();
@@ -140,8 +110,8 @@ fn a_replay_s_recording_holds_the_csv_s_numbers() {
         } else {
             fused
         };
-        let w = nums(&m["w"]);
-        let w_cov = nums(&m["w_cov"]);
+        let w = common::float_bits(&m["w"]);
+        let w_cov = common::float_bits(&m["w_cov"]);
         for i in 0..3 {
             let ax = ["x", "y", "z"][i];
             assert!(
@@ -153,10 +123,13 @@ fn a_replay_s_recording_holds_the_csv_s_numbers() {
             let sd = col(r, &format!("fused_{ax}_std_rad_s"));
             assert!(same(w_cov[4 * i], sd * sd), "row {k}: rate variance {ax}");
             let av = col(r, &format!("average_{ax}_rad_s"));
-            assert!(same(nums(&a["v"])[i], av), "row {k}: average {ax}");
+            assert!(
+                same(common::float_bits(&a["v"])[i], av),
+                "row {k}: average {ax}"
+            );
         }
-        let q = nums(&m["q"]);
-        let q_cov = nums(&m["q_cov"]);
+        let q = common::float_bits(&m["q"]);
+        let q_cov = common::float_bits(&m["q_cov"]);
         let qw = col(r, "qw");
         if qw.is_finite() {
             with_attitude += 1;
@@ -185,7 +158,7 @@ fn a_replay_s_recording_holds_the_csv_s_numbers() {
         per_stamp
             .entry(stamp_ns(m))
             .or_default()
-            .push(nums(&m["v"]));
+            .push(common::float_bits(&m["v"]));
     }
     let mut partial = 0;
     for (k, r) in rows.iter().enumerate() {
@@ -276,8 +249,8 @@ fn vgyro_import_reads_the_recording_back() {
         "--output-csv",
         back_csv.to_str().unwrap_or_default(),
     ]);
-    let (h, rows) = csv(&rows_csv);
-    let (hb, back) = csv(&back_csv);
+    let (h, rows) = common::csv_numbers(&rows_csv);
+    let (hb, back) = common::csv_numbers(&back_csv);
     // The import's grid starts at the first stamp and keeps the 5 ms spacing.
     assert!(
         back.len() + 1 >= rows.len() && back.len() <= rows.len(),

@@ -16,8 +16,9 @@
 //!   sample (`n_valid` < 8) publishes nothing then;
 //! - `health` arrives about once a second with its three statuses and counters.
 
+use crate::common;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 use serde_json::Value;
@@ -28,23 +29,9 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A Python with `cyclonedds` (`VGYRO_PYTHON`, default `python3`). Missing, it fails under
-/// CI and says what it skips otherwise.
+/// A Python with `cyclonedds` ([`common::python_with`]).
 pub fn cyclone_python() -> Option<String> {
-    let py = std::env::var("VGYRO_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = Command::new(&py)
-        .args(["-c", "import cyclonedds.domain, cyclonedds.idl"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(py);
-    }
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "{py} with the cyclonedds package is required under CI (pip install cyclonedds==11.0.1)"
-    );
-    eprintln!("skipping a ROS 2 DDS test: {py} cannot import cyclonedds (pip install cyclonedds)");
-    None
+    common::python_with("cyclonedds.domain cyclonedds.idl", "cyclonedds==11.0.1")
 }
 
 /// A started Cyclone DDS subscriber; [`Subscriber::finish`] waits for its JSON.
@@ -100,35 +87,6 @@ pub fn domain(offset: u32) -> u16 {
     (100 + (std::process::id() + offset) % 120) as u16
 }
 
-/// The CSV as a header index and rows of numbers (`NaN` stays NaN).
-fn csv(path: &Path) -> (std::collections::HashMap<String, usize>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).expect("csv");
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .enumerate()
-        .map(|(i, h)| (h.to_string(), i))
-        .collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|c| c.parse().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect();
-    (header, rows)
-}
-
-fn nums(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| f64::from_bits(x.as_i64().expect("bits") as u64))
-        .collect()
-}
-
 fn int(v: &Value) -> i128 {
     i128::from(v.as_i64().expect("integer"))
 }
@@ -138,7 +96,7 @@ fn a_cyclone_dds_subscriber_receives_the_replay_s_numbers() {
     let Some(py) = cyclone_python() else {
         return;
     };
-    let dir = crate::common::tmpdir("ros2_dds", "replay");
+    let dir = common::tmpdir("ros2_dds", "replay");
     let d = domain(0);
     let cfg = dir.join("cfg.toml");
     let base = std::fs::read_to_string(root().join("tests/data/moving_n8.toml")).expect("config");
@@ -167,7 +125,7 @@ fn a_cyclone_dds_subscriber_receives_the_replay_s_numbers() {
     );
     let summary: Value = serde_json::from_slice(&out.stdout).expect("summary JSON");
     let got = sub.finish();
-    let (h, rows) = csv(&rows_csv);
+    let (h, rows) = common::csv_numbers(&rows_csv);
     let col = |r: &Vec<f64>, name: &str| r[h[name]];
     let same = |a: f64, b: f64| a == b || (a.is_nan() && b.is_nan());
     let ros2 = &summary["ros2"];
@@ -201,7 +159,7 @@ fn a_cyclone_dds_subscriber_receives_the_replay_s_numbers() {
     let mut row_of_stamp = std::collections::HashMap::new();
     let mut with_attitude = 0;
     for m in imu {
-        let w = nums(&m["w"]);
+        let w = common::float_bits(&m["w"]);
         let key = [w[0], w[1], w[2]].map(f64::to_bits);
         let Some(&k) = by_rate.get(&key) else {
             panic!("an Imu whose rate is no CSV row's: {w:?}");
@@ -214,12 +172,12 @@ fn a_cyclone_dds_subscriber_receives_the_replay_s_numbers() {
         let o = *offset.get_or_insert(stamp - t_ns);
         assert_eq!(stamp - t_ns, o, "row {k}: stamp off the board clock");
         row_of_stamp.insert(stamp, k);
-        let w_cov = nums(&m["w_cov"]);
+        let w_cov = common::float_bits(&m["w_cov"]);
         for (i, ax) in ["x", "y", "z"].iter().enumerate() {
             let sd = col(r, &format!("fused_{ax}_std_rad_s"));
             assert!(same(w_cov[4 * i], sd * sd), "row {k}: rate variance {ax}");
         }
-        let (q, q_cov) = (nums(&m["q"]), nums(&m["q_cov"]));
+        let (q, q_cov) = (common::float_bits(&m["q"]), common::float_bits(&m["q_cov"]));
         let qw = col(r, "qw");
         if qw.is_finite() {
             with_attitude += 1;
@@ -230,7 +188,7 @@ fn a_cyclone_dds_subscriber_receives_the_replay_s_numbers() {
         } else {
             assert_eq!(q_cov[0], -1.0, "row {k}: no attitude is marked (REP 145)");
         }
-        assert!(nums(&m["a"]).iter().all(|v| v.is_finite()));
+        assert!(common::float_bits(&m["a"]).iter().all(|v| v.is_finite()));
     }
     assert!(
         with_attitude > imu.len() / 2,
@@ -243,7 +201,7 @@ fn a_cyclone_dds_subscriber_receives_the_replay_s_numbers() {
         let g = got[format!("gyro{i}")].as_array().expect("gyro topic");
         assert!(!g.is_empty(), "nothing on gyro{i}");
         for m in g {
-            let v = nums(&m["v"]);
+            let v = common::float_bits(&m["v"]);
             per_stamp
                 .entry(int(&m["stamp"]))
                 .or_default()

@@ -58,7 +58,8 @@ impl Ros2Producer {
     }
 }
 
-/// The publisher's end.
+/// The publisher's end (read by `publisher.rs` only, so unread without the feature).
+#[cfg_attr(not(feature = "ros2"), allow(dead_code))]
 pub struct Ros2Consumer {
     rx: Receiver<Ros2Sample>,
     dropped: Arc<AtomicU64>,

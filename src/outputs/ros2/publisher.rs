@@ -20,6 +20,7 @@ use rustdds::{
     policy, DomainParticipant, DomainParticipantBuilder, Publisher, QosPolicies, QosPolicyBuilder,
     RepresentationIdentifier, TopicKind,
 };
+use std::collections::btree_map::Entry;
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -228,37 +229,29 @@ fn run(mut d: Dds, health_writer: Writer, ctx: Ros2Context, queue: Ros2Consumer)
 /// The Imu and the gyros of one sample.
 fn publish(d: &mut Dds, boards: &mut BTreeMap<u8, Board>, s: &Ros2Sample) -> Result<(), String> {
     let r = &s.row;
-    if !boards.contains_key(&r.source) {
-        let imu = d.writer(&d.name(r.source, "imu"), &msgs::IMU)?;
-        boards.insert(
-            r.source,
-            Board {
-                clock: StampClock::default(),
-                imu,
-                gyros: BTreeMap::new(),
-            },
-        );
-    }
-    let Some(b) = boards.get_mut(&r.source) else {
-        return Ok(());
+    let b = match boards.entry(r.source) {
+        Entry::Occupied(e) => e.into_mut(),
+        Entry::Vacant(v) => v.insert(Board {
+            clock: StampClock::default(),
+            imu: d.writer(&d.name(r.source, "imu"), &msgs::IMU)?,
+            gyros: BTreeMap::new(),
+        }),
     };
     let stamp = b.clock.stamp(r.t_board_us, r.host_ns);
-    let frame_id = d.settings.frame_id.clone();
-    msgs::imu_message(&mut d.buf, r, stamp, &frame_id, d.settings.angular_velocity);
+    let rate = d.settings.angular_velocity;
+    msgs::imu_message(&mut d.buf, r, stamp, &d.settings.frame_id, rate);
     Dds::write(&mut d.summary, &d.buf, &b.imu);
     if d.settings.raw_gyros {
         for (i, g) in msgs::valid_gyros(&s.gyros) {
-            if !b.gyros.contains_key(&i) {
-                let w = d.writer(
+            let w = match b.gyros.entry(i) {
+                Entry::Occupied(e) => e.into_mut(),
+                Entry::Vacant(v) => v.insert(d.writer(
                     &d.name(r.source, &format!("gyro{i}")),
                     &msgs::VECTOR3_STAMPED,
-                )?;
-                b.gyros.insert(i, w);
-            }
-            if let Some(w) = b.gyros.get(&i) {
-                msgs::vector3_stamped(&mut d.buf, g, stamp, &frame_id);
-                Dds::write(&mut d.summary, &d.buf, w);
-            }
+                )?),
+            };
+            msgs::vector3_stamped(&mut d.buf, g, stamp, &d.settings.frame_id);
+            Dds::write(&mut d.summary, &d.buf, w);
         }
     }
     Ok(())

@@ -1,5 +1,5 @@
 //! What several test modules need: scratch directories, free ports, the thread-counted
-//! allocator, the Python with the MCAP packages, and the Rerun tools ([`rerun_tools`]).
+//! allocator, a Python with the packages a test needs, the CSV and float readers, and the Rerun tools ([`rerun_tools`]).
 
 pub mod alloc;
 pub mod rerun_tools;
@@ -25,13 +25,14 @@ pub fn free_port() -> u16 {
         .unwrap_or_else(|e| panic!("no free port on 127.0.0.1: {e}"))
 }
 
-/// A Python with the independent MCAP readers and writers (PyPI `mcap`,
-/// `mcap-ros2-support`): `VGYRO_PYTHON`, default `python3`. Missing, it fails under CI and
-/// says what it skips otherwise.
-pub fn mcap_python() -> Option<String> {
+/// A Python that can `import` every module of `modules` (space-separated):
+/// `VGYRO_PYTHON`, default `python3`. Missing, it fails under CI (saying `pip install
+/// {pip}`) and says what it skips otherwise.
+pub fn python_with(modules: &str, pip: &str) -> Option<String> {
     let py = std::env::var("VGYRO_PYTHON").unwrap_or_else(|_| "python3".into());
+    let imports = modules.split_whitespace().collect::<Vec<_>>().join(", ");
     let ok = std::process::Command::new(&py)
-        .args(["-c", "import mcap, mcap_ros2.writer, mcap_ros2.reader"])
+        .args(["-c", &format!("import {imports}")])
         .output()
         .is_ok_and(|o| o.status.success());
     if ok {
@@ -39,13 +40,50 @@ pub fn mcap_python() -> Option<String> {
     }
     assert!(
         std::env::var_os("CI").is_none(),
-        "{py} with the mcap and mcap-ros2-support packages is required under CI \
-         (pip install mcap mcap-ros2-support)"
+        "{py} that imports {imports} is required under CI (pip install {pip})"
     );
-    eprintln!(
-        "skipping an MCAP test: {py} cannot import mcap_ros2 (pip install mcap mcap-ros2-support)"
-    );
+    eprintln!("skipping a test: {py} cannot import {imports} (pip install {pip})");
     None
+}
+
+/// A Python with the independent MCAP readers and writers (PyPI `mcap`,
+/// `mcap-ros2-support`), see [`python_with`].
+pub fn mcap_python() -> Option<String> {
+    python_with(
+        "mcap mcap_ros2.writer mcap_ros2.reader",
+        "mcap mcap-ros2-support",
+    )
+}
+
+/// A CSV of numbers as a header index and rows (`NaN`, and anything else that is not a
+/// number, as NaN).
+pub fn csv_numbers(path: &Path) -> (std::collections::HashMap<String, usize>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .enumerate()
+        .map(|(i, h)| (h.to_string(), i))
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|c| c.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+/// Floats a Python reader sent as their IEEE 754 bits (exact through JSON).
+pub fn float_bits(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| f64::from_bits(x.as_i64().expect("bits") as u64))
+        .collect()
 }
 
 /// `got` against the golden file `golden` (`label` names the case in the message): equal,

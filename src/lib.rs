@@ -59,9 +59,12 @@
 //!  daemon/ --------------+----------------+          import/   eval/ -- plot/
 //!    source, ring,       |                |            |         |
 //!    front_end, threads  v                v            |         |
-//!    pipeline        outputs/         config           |         |
-//!                      udp, telemetry  (assembles the  |         |
-//!                        |             sections)       |         |
+//!    pipeline,       outputs/         config           |         |
+//!    shutdown,         udp, telemetry  (assembles the  |         |
+//!    estimators/         |             sections, whose |         |
+//!      config            |             owners use only |         |
+//!      ([fusion],        |             config::key)    |         |
+//!       [attitude])      |                             |         |
 //!                        v                             v         v
 //!  sim/ (model pure; board = its byte stream) ---> estimation/ (pure: no I/O)
 //!                                                  fusion, attitude, allan, online,
@@ -78,8 +81,11 @@
 //!   [`outputs::telemetry`] (Rerun viewer feed, health counters), side by side.
 //! - [`sim`]: the pure simulated-board model (truth for every accuracy test) and
 //!   [`sim::board`], its byte stream on a file, stdout or a pseudo-terminal.
-//! - [`config`]: the TOML file, raw serde structs validated into typed values; errors
-//!   name file, key and line.
+//! - [`config`]: the TOML file: it assembles the sections, each owned (raw serde struct,
+//!   validated type, validation) by the module that uses it, which depends only on the
+//!   leaf [`config::key`]; `[fusion]` and `[attitude]` are in
+//!   [`daemon::estimators::config`], since the pure core imports nothing outside itself.
+//!   Errors name file, line, the full key and the value in its unit.
 //! - [`import`]: logs a user already has (CSV per unit, CSV with several triads, ROS 2
 //!   MCAP bags) aligned onto one grid and written as a dump with its `.meta.toml`.
 //! - [`eval`]: the accuracy benchmark against known truth; [`plot`]: its SVG/PNG charts.

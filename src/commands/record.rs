@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use vgyro::config::Config;
 use vgyro::daemon::capture::{self, CaptureTx};
+use vgyro::daemon::shutdown::Shutdown;
 use vgyro::daemon::source::serial::SerialConfig;
 use vgyro::daemon::source::serial::{read_port, ByteSink};
 use vgyro_protocol::{Decoder, Stats};
@@ -79,15 +80,15 @@ pub fn record(
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let stop = Shutdown::new();
     let port = port.clone();
     rt.block_on(async {
-        let reader = read_port(port, stop_rx, &mut sink);
+        let reader = read_port(port, stop.clone(), &mut sink);
         tokio::pin!(reader);
         tokio::select! {
             _ = &mut reader => {}
             _ = vgyro::daemon::pipeline::wait_for_stop(duration) => {
-                let _ = stop_tx.send(true);
+                stop.request();
                 reader.await;
             }
         }

@@ -83,7 +83,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         let mut board = vgyro::sim::board::PtyBoard::open(pty_link.as_deref())?;
         println!("{}", board.path());
-        let stop = std::sync::atomic::AtomicBool::new(false);
+        // Runs for --duration-s; the process ends on SIGINT/SIGTERM (no handler).
+        let stop = vgyro::daemon::shutdown::Shutdown::new();
         let s = vgyro::sim::board::run_pty(
             &model,
             seed,
@@ -94,7 +95,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 at_s,
                 for_s: unplug_for_s,
             }),
-            &stop,
+            stop.flag(),
         )?;
         tracing::info!(
             samples = s.samples,

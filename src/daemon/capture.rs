@@ -146,3 +146,47 @@ fn write_loop(
     s.dropped_bytes = dropped.load(Ordering::Relaxed);
     s
 }
+
+/// The `[capture]` table as written (`config/vgyro.toml` documents it).
+#[derive(Debug, serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CaptureRaw {
+    path: Option<PathBuf>,
+}
+
+/// Validated `[capture]` settings.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct CaptureConfig {
+    /// Tee the raw bytes into this dump file (`vgyro run --capture` overrides it).
+    pub path: Option<PathBuf>,
+}
+
+impl CaptureRaw {
+    /// The validated table; errors name the key under `capture.`.
+    pub fn validate(&self) -> Result<CaptureConfig, crate::config::key::KeyError> {
+        if self.path.as_ref().is_some_and(|p| p.as_os_str().is_empty()) {
+            return Err(crate::config::key::KeyError::new(
+                "capture.path",
+                "`\"\"`: an empty path (leave the key out for no capture)",
+            ));
+        }
+        Ok(CaptureConfig {
+            path: self.path.clone(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_empty_path_is_an_error_naming_the_full_key() {
+        let raw: CaptureRaw = toml::from_str("path = \"\"").unwrap();
+        let e = raw.validate().unwrap_err();
+        assert_eq!(e.key, "capture.path");
+        assert!(e.message.starts_with("`\"\"`"), "{e}");
+        let raw: CaptureRaw = toml::from_str("path = \"c.bin\"").unwrap();
+        assert_eq!(raw.validate().unwrap().path, Some(PathBuf::from("c.bin")));
+    }
+}

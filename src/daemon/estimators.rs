@@ -9,6 +9,8 @@
 //! from the board timestamps, so a gap is predicted across; a gyro that is saturated or
 //! not finite is excluded for that sample.
 
+pub mod config;
+
 use crate::daemon::front_end::SiSample;
 use crate::estimation::fusion::{
     Analysis, ArrayNoise, FilterInit, FixedCombination, FusedRate, FusionError, RateModel,
@@ -26,7 +28,7 @@ pub enum FilterKind {
     Stacked,
 }
 
-/// Validated `[fusion]` settings.
+/// Validated `[fusion]` settings ([`config::FusionRaw::validate`]).
 #[derive(Clone, Debug)]
 pub struct FusionSettings {
     pub noise: ArrayNoise,

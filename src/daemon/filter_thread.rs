@@ -655,6 +655,52 @@ fn apply_scheduling(s: &FilterSettings) {
     }
 }
 
+/// The `[filter_thread]` table as written (`config/vgyro.toml` documents it).
+#[derive(Debug, serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct FilterThreadRaw {
+    cpu: Option<usize>,
+    realtime_priority: Option<i32>,
+    busy_poll: Option<bool>,
+}
+
+/// Validated `[filter_thread]` settings.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FilterThreadConfig {
+    /// Pin the thread to this CPU.
+    pub cpu: Option<usize>,
+    /// Run it `SCHED_FIFO` at this priority.
+    pub realtime_priority: Option<i32>,
+    /// Poll the rings instead of parking.
+    pub busy_poll: bool,
+}
+
+impl FilterThreadRaw {
+    /// The validated table; errors name the key under `filter_thread.`. A CPU must fit a
+    /// `cpu_set_t` (`CPU_SETSIZE`, 1024 on Linux); `SCHED_FIFO` priorities are 1..=99 on
+    /// Linux (sched(7)).
+    pub fn validate(&self) -> Result<FilterThreadConfig, crate::config::key::KeyError> {
+        use crate::config::key::KeyError;
+        let max_cpu = libc::CPU_SETSIZE as usize - 1;
+        if let Some(cpu) = self.cpu.filter(|&c| c > max_cpu) {
+            return Err(KeyError::new(
+                "filter_thread.cpu",
+                format!("{cpu} is outside 0..={max_cpu}"),
+            ));
+        }
+        if let Some(p) = self.realtime_priority.filter(|p| !(1..=99).contains(p)) {
+            return Err(KeyError::new(
+                "filter_thread.realtime_priority",
+                format!("{p} is outside the SCHED_FIFO priorities 1..=99"),
+            ));
+        }
+        Ok(FilterThreadConfig {
+            cpu: self.cpu,
+            realtime_priority: self.realtime_priority,
+            busy_poll: self.busy_poll.unwrap_or(false),
+        })
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::StepHistogram;
@@ -669,5 +715,34 @@ mod tests {
         let p99 = h.quantile(0.99);
         assert!((50_000..=64_000).contains(&p50), "{p50}");
         assert!((99_000..=128_000).contains(&p99), "{p99}");
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[test]
+    fn errors_name_the_full_key_and_the_value() {
+        let e = toml::from_str::<FilterThreadRaw>("realtime_priority = 0")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(e.key, "filter_thread.realtime_priority");
+        assert_eq!(e.message, "0 is outside the SCHED_FIFO priorities 1..=99");
+        let e = toml::from_str::<FilterThreadRaw>("cpu = 4096")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(e.key, "filter_thread.cpu");
+        assert_eq!(e.message, "4096 is outside 0..=1023");
+        let ok = toml::from_str::<FilterThreadRaw>("cpu = 1\nrealtime_priority = 50")
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!(
+            (ok.cpu, ok.realtime_priority, ok.busy_poll),
+            (Some(1), Some(50), false)
+        );
     }
 }

@@ -14,7 +14,13 @@
 //! - [`rows`]: what the filter thread emits (and its CSV form); [`output_thread`]: the
 //!   thread that writes rows, per-second log lines and the health line.
 //! - [`capture`]: the raw-byte tee; [`pipeline`]: wires the threads for `run` and
-//!   `replay`; [`notify`]: systemd's READY / WATCHDOG / STATUS notifications.
+//!   `replay`; [`notify`]: systemd's READY / WATCHDOG / STATUS notifications;
+//!   [`shutdown`]: the stop request every thread and task shares.
+//!
+//! Each configuration section is owned by the module that uses it (raw serde struct,
+//! validated type, validation): `[board]` [`board`], `[[serial]]` [`source::serial`],
+//! `[run]` [`run_config`], `[ring]` [`ring`], `[filter_thread]` [`filter_thread`],
+//! `[capture]` [`capture`], `[fusion]` and `[attitude]` [`estimators::config`].
 
 pub mod board;
 pub mod capture;
@@ -28,4 +34,6 @@ pub mod output_thread;
 pub mod pipeline;
 pub mod ring;
 pub mod rows;
+pub mod run_config;
+pub mod shutdown;
 pub mod source;

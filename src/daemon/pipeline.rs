@@ -1,17 +1,20 @@
 //! Assembles the threads of `vgyro run` and `vgyro replay` (the diagram in `lib.rs`):
 //! sources -> rings -> filter thread -> output channel -> output thread.
 //!
-//! Shutdown order: the sources stop (SIGINT/SIGTERM, the end of a dump, or the run's
-//! duration), which drops their ring producers; the filter thread drains the rings and
-//! exits; that closes the output channel, the output thread flushes and exits; captures
-//! are flushed last.
+//! Shutdown order: the sources stop (SIGINT/SIGTERM or the run's duration requests the
+//! readers' [`Shutdown`]; a replay stops at the end of its dump), which drops their ring
+//! producers; the built-in simulated board is stopped after its reader (its own
+//! [`Shutdown`]); the filter thread drains the rings and exits; that closes the output
+//! channel, the output thread flushes and exits; captures are flushed last.
 
-use crate::config::{Config, RunSource};
+use crate::config::Config;
 use crate::daemon::capture::CaptureTx;
 use crate::daemon::filter_thread::{self, FilterSettings, FilterSummary};
 use crate::daemon::output_thread::{self, SinkSettings, SinkSummary};
 use crate::daemon::ring::{ring, FullPolicy, RingProducer};
 use crate::daemon::rows::Output;
+use crate::daemon::run_config::RunSource;
+use crate::daemon::shutdown::Shutdown;
 use crate::daemon::source::ingest::{CountersSnapshot, Ingest, SourceCounters};
 use crate::daemon::source::replay::{replay_file, Chunking, Pacing};
 use crate::daemon::source::serial::SerialConfig;
@@ -128,7 +131,7 @@ fn start_threads(
     let mut producers = Vec::new();
     let mut consumers = Vec::new();
     for _ in 0..n_sources {
-        let (p, c) = ring(cfg.ring_capacity, policy);
+        let (p, c) = ring(cfg.ring.capacity_frames, policy);
         producers.push(p);
         consumers.push(c);
     }
@@ -155,7 +158,7 @@ fn start_threads(
             csv: outputs.csv.clone(),
             n_sources,
             log_seconds: outputs.log_seconds,
-            report_every: (cfg.report_period_s.round() as u64).max(1),
+            report_every: (cfg.run.report_period_s.round() as u64).max(1),
             fusion: cfg.fusion.is_some(),
             attitude: cfg.attitude.is_some(),
             mcap: {
@@ -165,7 +168,7 @@ fn start_threads(
             health: Some(output_thread::HealthSettings {
                 sources: counters.to_vec(),
                 filter: filter_health.clone(),
-                period: Duration::from_secs_f64(cfg.health_period_s),
+                period: Duration::from_secs_f64(cfg.run.health_period_s),
                 visual: visual.clone(),
             }),
         },
@@ -175,13 +178,13 @@ fn start_threads(
         FilterSettings {
             board: cfg.board.clone(),
             output_policy: policy,
-            cpu: cfg.filter_cpu,
-            rt_priority: cfg.filter_rt_priority,
+            cpu: cfg.filter_thread.cpu,
+            rt_priority: cfg.filter_thread.realtime_priority,
             fusion: cfg.fusion.clone(),
             online: cfg.online,
             retune_from_online: cfg.retune_from_online,
             attitude: cfg.attitude,
-            busy_poll: cfg.filter_busy_poll,
+            busy_poll: cfg.filter_thread.busy_poll,
             reset_attitude: reset_attitude.clone(),
             visual,
             visual_period_s: 1.0 / rr.visual_rate_hz,
@@ -280,8 +283,8 @@ pub fn replay(
         return Err(PipelineError::Setup("no ring".into()));
     };
     let mut ingest = Ingest::new(&dump.display().to_string(), 0, p, counters.clone());
-    let stop = AtomicBool::new(false);
-    let res = replay_file(dump, &mut ingest, pacing, chunking, &stop);
+    // A replay ends with its dump; nothing requests an earlier stop.
+    let res = replay_file(dump, &mut ingest, pacing, chunking, &Shutdown::new());
     drop(ingest);
     let (filter, output, udp, rerun) = join(t.filter, t.sink, t.rerun)?;
     res?;
@@ -332,9 +335,12 @@ impl ByteSink for Tee {
 
 /// Runs the daemon until SIGINT/SIGTERM or the optional duration.
 pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError> {
-    let stop_board = Arc::new(AtomicBool::new(false));
+    // `shutdown` stops the reader tasks; `stop_board` the simulated board, once they are
+    // done (stopping it first would look like a pulled cable to them).
+    let shutdown = Shutdown::new();
+    let stop_board = Shutdown::new();
     // The built-in simulated board, on a pseudo-terminal read through the serial path.
-    let (ports, board_thread) = match cfg.source {
+    let (ports, board_thread) = match cfg.run.source {
         RunSource::Serial => (cfg.serial.clone(), None),
         RunSource::Simulator => {
             let model = cfg
@@ -360,7 +366,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
                         Some(1.0),
                         &mut pty,
                         unplug,
-                        &stop,
+                        stop.flag(),
                     );
                     drop(pty);
                     let _ = std::fs::remove_dir_all(&dir);
@@ -370,7 +376,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         }
     };
 
-    let capture_path = opts.capture.clone().or(cfg.capture_path.clone());
+    let capture_path = opts.capture.clone().or(cfg.capture.path.clone());
     let capture = match &capture_path {
         Some(p) => Some(crate::daemon::capture::start(p, opts.overwrite_capture)?),
         None => None,
@@ -392,7 +398,6 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
     let capture_tx = capture.as_ref().map(|(tx, _)| tx.clone());
     rt.block_on(async {
         let mut tasks = Vec::new();
@@ -402,9 +407,9 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
                 capture: capture_tx.clone(),
             };
             let port = port.clone();
-            let rx = shutdown_rx.clone();
+            let stop = shutdown.clone();
             tasks.push(tokio::spawn(async move {
-                read_port(port, rx, &mut tee).await;
+                read_port(port, stop, &mut tee).await;
             }));
         }
         tokio::spawn(service_manager(
@@ -441,7 +446,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
         wait_for_stop(duration).await;
         crate::daemon::notify::stopping();
         tracing::info!("stopping: draining the ring");
-        let _ = shutdown_tx.send(true);
+        shutdown.request();
         for t in tasks {
             let _ = t.await;
         }
@@ -450,7 +455,7 @@ pub fn run(cfg: &Config, opts: &RunOptions) -> Result<RunSummary, PipelineError>
     drop(rt);
     drop(capture_tx);
     drop(udp_handle);
-    stop_board.store(true, Ordering::Relaxed);
+    stop_board.request();
     let (filter, output, udp, rerun) = join(t.filter, t.sink, t.rerun)?;
     let capture = match capture {
         Some((tx, h)) => {

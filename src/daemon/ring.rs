@@ -115,6 +115,36 @@ impl RingConsumer {
     }
 }
 
+/// The `[ring]` table as written (`config/vgyro.toml` documents it).
+#[derive(Debug, serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RingRaw {
+    capacity_frames: Option<usize>,
+}
+
+/// Validated `[ring]` settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RingConfig {
+    /// Capacity of each reader -> filter ring, frames.
+    pub capacity_frames: usize,
+}
+
+/// Most frames a ring holds (`[ring] capacity_frames`): 2^24, about 23 h at 200 Hz.
+pub const MAX_CAPACITY_FRAMES: usize = 1 << 24;
+
+impl RingRaw {
+    /// The validated table; errors name the key under `ring.`.
+    pub fn validate(&self) -> Result<RingConfig, crate::config::key::KeyError> {
+        let capacity_frames = self.capacity_frames.unwrap_or(4096);
+        if !(2..=MAX_CAPACITY_FRAMES).contains(&capacity_frames) {
+            return Err(crate::config::key::KeyError::new(
+                "ring.capacity_frames",
+                format!("{capacity_frames} frames is outside 2..={MAX_CAPACITY_FRAMES}"),
+            ));
+        }
+        Ok(RingConfig { capacity_frames })
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -184,5 +214,20 @@ mod tests {
         assert!(p.push(frame(0)));
         drop(c);
         assert!(!p.push(frame(1)));
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[test]
+    fn capacity_errors_name_the_full_key_and_the_value() {
+        let raw: RingRaw = toml::from_str("capacity_frames = 1").unwrap();
+        let e = raw.validate().unwrap_err();
+        assert_eq!(e.key, "ring.capacity_frames");
+        assert_eq!(e.message, "1 frames is outside 2..=16777216");
+        let raw: RingRaw = toml::from_str("").unwrap();
+        assert_eq!(raw.validate().unwrap().capacity_frames, 4096);
     }
 }

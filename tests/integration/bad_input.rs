@@ -56,6 +56,73 @@ fn config_with_a_bad_value_names_the_key() {
     assert!(err.contains("2 values for 3 gyros"), "{err}");
 }
 
+/// One bad value per section moved out of the assembler (`[run]`, `[ring]`,
+/// `[filter_thread]`, `[capture]`, `[fusion]`, `[attitude]`): the binary's message names
+/// the file and the line, the full key, and the value as written with its unit.
+#[test]
+fn moved_sections_name_file_line_full_key_and_value() {
+    let d = common::tmpdir("bad", "sections");
+    let dump = root().join("tests/data/static_n3.bin");
+    let fusion = "[fusion]\narw_deg_per_sqrt_h = 0.3\nrrw_deg_per_h_per_sqrt_h = 3.0\n";
+    let cases = [
+        (
+            "[run]\nreport_period_s = -2.5\n".to_string(),
+            2,
+            "key `run.report_period_s`: -2.5 s must be finite and > 0",
+        ),
+        (
+            "[run]\nsource = \"tcp\"\n".to_string(),
+            2,
+            "key `run.source`: `tcp`: expected serial or simulator",
+        ),
+        (
+            "[ring]\ncapacity_frames = 1\n".to_string(),
+            2,
+            "key `ring.capacity_frames`: 1 frames is outside 2..=16777216",
+        ),
+        (
+            "[filter_thread]\nbusy_poll = true\nrealtime_priority = 120\n".to_string(),
+            3,
+            "key `filter_thread.realtime_priority`: 120 is outside the SCHED_FIFO priorities 1..=99",
+        ),
+        (
+            "[capture]\npath = \"\"\n".to_string(),
+            2,
+            "key `capture.path`: `\"\"`: an empty path",
+        ),
+        (
+            "[fusion]\narw_deg_per_sqrt_h = -0.5\nrrw_deg_per_h_per_sqrt_h = 3.0\n".to_string(),
+            2,
+            "key `fusion.arw_deg_per_sqrt_h`: -0.5 deg/sqrt(h) must be finite and > 0",
+        ),
+        (
+            format!("{fusion}bandwidth_hz = 0.0\n"),
+            4,
+            "key `fusion.bandwidth_hz`: 0 Hz must be finite and > 0",
+        ),
+        (
+            format!("{fusion}\n[attitude]\ninitial_bias_std_deg_per_h = -20.0\n"),
+            6,
+            "key `attitude.initial_bias_std_deg_per_h`: -20 deg/h must be finite and >= 0",
+        ),
+        (
+            format!("{fusion}\n[attitude]\naccel_noise_time_constant_s = 0.0\n"),
+            6,
+            "key `attitude.accel_noise_time_constant_s`: 0 must be finite and > 0",
+        ),
+    ];
+    for (i, (section, line, message)) in cases.iter().enumerate() {
+        let cfg = d.join(format!("bad{i}.toml"));
+        let header = "[board]\nn_gyros = 3\n\n";
+        std::fs::write(&cfg, format!("{header}{section}")).unwrap();
+        let (code, _, err) = vgyro(&["replay", p(&dump), "--config", p(&cfg)]);
+        assert_eq!(code, 2, "{section}: {err}");
+        // The header takes three lines.
+        let want = format!("{}:{}: {message}", cfg.display(), line + 3);
+        assert!(err.contains(&want), "{section}:\nwant {want}\ngot {err}");
+    }
+}
+
 #[test]
 fn missing_config_and_missing_dump_are_named() {
     let d = common::tmpdir("bad", "missing");

@@ -10,6 +10,11 @@
 //!   returns, results identical for any thread count);
 //! - `plot/` imports nothing of the crate; `import/` only `estimation/` and itself;
 //!   `config/key.rs` nothing (every section's module depends on it);
+//! - the assembler `config` (`config/mod.rs`) is used only by `daemon::pipeline` and
+//!   `eval/` (and the binary); every other module reaches only `config::key`. The
+//!   assembler defines one serde struct, `RawConfig`: each section's raw struct lives
+//!   with the module that uses it (`[fusion]` and `[attitude]` in
+//!   `daemon::estimators::config`, since `estimation/` imports nothing outside itself);
 //! - only the daemon's own modules and the binary use `daemon::pipeline` (it is the top).
 //!
 //! Test code (everything from a module's first column-0 `#[cfg(test)]` on) may reach
@@ -185,12 +190,41 @@ fn each_layer_imports_only_the_layers_below_it() {
             } else {
                 !in_layer(u, "daemon::pipeline") || in_layer(m, "daemon")
             };
-            if !allowed {
+            let assembler_ok = u != "config" || m == "daemon::pipeline" || in_layer(m, "eval");
+            if !allowed || !assembler_ok {
                 bad.push(format!("{m} uses {u}"));
             }
         }
     }
     assert!(bad.is_empty(), "layering broken:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn the_config_assembler_owns_no_section() {
+    let t = tree();
+    let derives = t.code["config"].matches("Deserialize)]").count()
+        + t.code["config"].matches("Deserialize, ").count();
+    assert_eq!(
+        derives, 1,
+        "config/mod.rs derives Deserialize {derives} times: only `RawConfig` belongs there, \
+         each section's raw struct beside its user"
+    );
+    assert!(t.code["config"].contains("struct RawConfig"));
+    // The sections moved out of it are where their users are.
+    for (m, raw) in [
+        ("daemon::run_config", "struct RunRaw"),
+        ("daemon::ring", "struct RingRaw"),
+        ("daemon::filter_thread", "struct FilterThreadRaw"),
+        ("daemon::capture", "struct CaptureRaw"),
+        ("daemon::estimators::config", "struct FusionRaw"),
+        ("daemon::estimators::config", "struct AttitudeRaw"),
+    ] {
+        assert!(t.code[m].contains(raw), "{m} does not define `{raw}`");
+        assert!(
+            t.uses[m].contains("config::key"),
+            "{m} owns a section but does not use config::key"
+        );
+    }
 }
 
 #[test]

@@ -7,11 +7,11 @@
 //! a replay lose nothing, so its output is reproducible whatever the chunking.
 
 use crate::daemon::frame::host_now_ns;
+use crate::daemon::shutdown::Shutdown;
 use crate::daemon::source::ingest::Ingest;
 use crate::sim::rng::SplitMix64;
 use std::io::Read;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use vgyro_protocol::TimestampUnwrapper;
 
@@ -33,14 +33,14 @@ pub enum Chunking {
     Random { seed: u64, max: usize },
 }
 
-/// Replays `path` into `ingest` until the end of the file or until `stop` is set.
+/// Replays `path` into `ingest` until the end of the file or until `stop` is requested.
 /// Errors name the file.
 pub fn replay_file(
     path: &Path,
     ingest: &mut Ingest,
     pacing: Pacing,
     chunking: Chunking,
-    stop: &AtomicBool,
+    stop: &Shutdown,
 ) -> Result<u64, std::io::Error> {
     let with_path =
         |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
@@ -62,7 +62,7 @@ pub fn replay_file(
     let mut clock = TimestampUnwrapper::new();
     let mut board_elapsed_us: u64 = 0;
     loop {
-        if stop.load(Ordering::Relaxed) {
+        if stop.is_requested() {
             break;
         }
         let want = match chunking {
@@ -92,7 +92,7 @@ pub fn replay_file(
             }
         }
     }
-    if !stop.load(Ordering::Relaxed) {
+    if !stop.is_requested() {
         ingest.finish(host_now_ns());
     }
     Ok(total)

@@ -13,13 +13,13 @@
 
 use crate::config::key::KeyError;
 use crate::daemon::frame::host_now_ns;
+use crate::daemon::shutdown::Shutdown;
 use serde::Deserialize;
 use std::fs::File;
 use std::io::Read;
 use std::os::fd::{FromRawFd, IntoRawFd};
 use std::time::Duration;
 use tokio::io::unix::AsyncFd;
-use tokio::sync::watch;
 
 /// Receives what a source reads.
 pub trait ByteSink {
@@ -123,17 +123,13 @@ enum Ended {
     Lost(String),
 }
 
-/// Reads `cfg.port` until `shutdown` turns true, reconnecting with bounded backoff.
-pub async fn read_port(
-    cfg: SerialConfig,
-    mut shutdown: watch::Receiver<bool>,
-    sink: &mut (dyn ByteSink + Send),
-) {
+/// Reads `cfg.port` until `shutdown` is requested, reconnecting with bounded backoff.
+pub async fn read_port(cfg: SerialConfig, shutdown: Shutdown, sink: &mut (dyn ByteSink + Send)) {
     let mut backoff = Duration::from_millis(cfg.reconnect_min_ms);
     let max = Duration::from_millis(cfg.reconnect_max_ms);
     let mut logged_open_error = false;
     loop {
-        if *shutdown.borrow() {
+        if shutdown.is_requested() {
             return;
         }
         match open_port(&cfg).and_then(|f| register(f, &cfg.port)) {
@@ -142,7 +138,7 @@ pub async fn read_port(
                 logged_open_error = false;
                 backoff = Duration::from_millis(cfg.reconnect_min_ms);
                 sink.connected();
-                match read_connection(&afd, &mut shutdown, sink).await {
+                match read_connection(&afd, &shutdown, sink).await {
                     Ended::Shutdown => return,
                     Ended::Lost(why) => {
                         sink.disconnected();
@@ -161,7 +157,7 @@ pub async fn read_port(
         }
         tokio::select! {
             _ = tokio::time::sleep(backoff) => {}
-            _ = shutdown.changed() => return,
+            _ = shutdown.requested() => return,
         }
         backoff = (backoff * 2).min(max);
     }
@@ -169,17 +165,13 @@ pub async fn read_port(
 
 async fn read_connection(
     afd: &AsyncFd<File>,
-    shutdown: &mut watch::Receiver<bool>,
+    shutdown: &Shutdown,
     sink: &mut (dyn ByteSink + Send),
 ) -> Ended {
     let mut buf = vec![0u8; 64 * 1024];
     loop {
         tokio::select! {
-            changed = shutdown.changed() => {
-                if changed.is_err() || *shutdown.borrow() {
-                    return Ended::Shutdown;
-                }
-            }
+            _ = shutdown.requested() => return Ended::Shutdown,
             ready = afd.readable() => {
                 let mut guard = match ready {
                     Ok(g) => g,

@@ -724,18 +724,26 @@ mod config_tests {
 
     #[test]
     fn errors_name_the_full_key_and_the_value() {
-        let e = toml::from_str::<FilterThreadRaw>("realtime_priority = 0")
-            .unwrap()
-            .validate()
-            .unwrap_err();
-        assert_eq!(e.key, "filter_thread.realtime_priority");
-        assert_eq!(e.message, "0 is outside the SCHED_FIFO priorities 1..=99");
-        let e = toml::from_str::<FilterThreadRaw>("cpu = 4096")
-            .unwrap()
-            .validate()
-            .unwrap_err();
-        assert_eq!(e.key, "filter_thread.cpu");
-        assert_eq!(e.message, "4096 is outside 0..=1023");
+        for (text, key, message) in [
+            (
+                "realtime_priority = 0",
+                "filter_thread.realtime_priority",
+                "0 is outside the SCHED_FIFO priorities 1..=99",
+            ),
+            (
+                "cpu = 4096",
+                "filter_thread.cpu",
+                "4096 is outside 0..=1023",
+            ),
+        ] {
+            let raw: FilterThreadRaw = toml::from_str(text).unwrap();
+            let e = raw.validate().unwrap_err();
+            assert_eq!(
+                (e.key.as_str(), e.message.as_str()),
+                (key, message),
+                "{text}"
+            );
+        }
         let ok = toml::from_str::<FilterThreadRaw>("cpu = 1\nrealtime_priority = 50")
             .unwrap()
             .validate()

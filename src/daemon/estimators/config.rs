@@ -298,21 +298,16 @@ impl FusionRaw {
                 ))
             }
         };
-        let arw_spec = self
-            .arw_deg_per_sqrt_h
-            .as_ref()
-            .ok_or_else(|| key_err(ARW, "missing"))?;
-        let arw = arw_spec.expand(n).map_err(|e| key_err(ARW, e))?;
-        check_per_gyro(arw_spec, &arw, ARW, "deg/sqrt(h)", true)?;
-        let rrw_spec = self
-            .rrw_deg_per_h_per_sqrt_h
-            .as_ref()
-            .ok_or_else(|| key_err(RRW, "missing"))?;
-        let rrw = rrw_spec.expand(n).map_err(|e| key_err(RRW, e))?;
-        check_per_gyro(rrw_spec, &rrw, RRW, "deg/h/sqrt(h)", false)?;
-        if let Some(b) = &self.bias_instability_deg_per_h {
-            let v = b.expand(n).map_err(|e| key_err(BI, e))?;
-            check_per_gyro(b, &v, BI, "deg/h", false)?;
+        // A per-gyro key: present (unless optional), one value or N, each in range.
+        let per_gyro = |spec: &Option<PerGyro>, key: &str, unit: &str, strictly_positive| {
+            let spec = spec.as_ref().ok_or_else(|| key_err(key, "missing"))?;
+            let values = spec.expand(n).map_err(|e| key_err(key, e))?;
+            check_per_gyro(spec, &values, key, unit, strictly_positive).map(|()| values)
+        };
+        let arw = per_gyro(&self.arw_deg_per_sqrt_h, ARW, "deg/sqrt(h)", true)?;
+        let rrw = per_gyro(&self.rrw_deg_per_h_per_sqrt_h, RRW, "deg/h/sqrt(h)", false)?;
+        if self.bias_instability_deg_per_h.is_some() {
+            per_gyro(&self.bias_instability_deg_per_h, BI, "deg/h", false)?;
         }
         let corr = |scalar: Option<f64>,
                     full: &Option<Vec<Vec<f64>>>,

@@ -88,7 +88,9 @@
 //!   Errors name file, line, the full key and the value in its unit.
 //! - [`import`]: logs a user already has (CSV per unit, CSV with several triads, ROS 2
 //!   MCAP bags) aligned onto one grid and written as a dump with its `.meta.toml`.
-//! - [`eval`]: the accuracy benchmark against known truth; [`plot`]: its SVG/PNG charts.
+//! - [`eval`]: the accuracy benchmark against known truth; `plot` (feature `plots`, on by
+//!   default): its charts and `vgyro allan --plot`'s, on `plotters` (SVG; PNG through
+//!   resvg). The daemon never draws, and `--no-default-features` builds it without them.
 //!
 //! The wire format lives in the `vgyro-protocol` crate (`protocol/SPEC.md`).
 #![deny(unsafe_code)]
@@ -99,5 +101,6 @@ pub mod estimation;
 pub mod eval;
 pub mod import;
 pub mod outputs;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod sim;

@@ -4,11 +4,13 @@
 //! Inputs ([`input`]): a dump decoded with the board config (every gyro and axis, sensor
 //! frame, rad/s), or `--input` files (text columns, gzip by `.gz`, or raw f64le). The
 //! numbers ([`analysis`]) come from [`vgyro::estimation::allan`]; outputs are a table or `--json`
-//! ([`output`]), `--plot` and `--report` ([`report`]).
+//! ([`output`]), `--plot` (`plot`, feature `plots`) and `--report` ([`report`]).
 
 mod analysis;
 mod input;
 mod output;
+#[cfg(feature = "plots")]
+mod plot;
 mod report;
 
 use std::path::PathBuf;
@@ -205,6 +207,7 @@ fn load(args: &Args) -> anyhow::Result<(Channels, String)> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    super::cli::check_plots_built("--plot", args.plot.as_deref())?;
     let statistic = match args.deviation {
         Deviation::Oadev => Statistic::Oadev,
         Deviation::Adev => Statistic::Adev,
@@ -252,9 +255,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             results.len()
         );
     }
+    #[cfg(feature = "plots")]
     if let Some(path) = &args.plot {
         let with_fit = matches!(args.deviation, Deviation::Oadev | Deviation::Adev);
-        report::write_plot(
+        plot::write_plot(
             path,
             &ch,
             &results,

@@ -11,6 +11,19 @@ use vgyro::daemon::source::replay::{Chunking, Pacing};
 #[error("{0}")]
 pub struct UsageError(pub String);
 
+/// `flag` asks for a chart: an error in a build without the `plots` feature (checked
+/// before any work, so that `vgyro eval --plots` does not fail after minutes of runs).
+pub fn check_plots_built(flag: &str, path: Option<&std::path::Path>) -> Result<(), UsageError> {
+    match path {
+        Some(p) if !cfg!(feature = "plots") => Err(UsageError(format!(
+            "{flag} {}: this vgyro was built without plots (the `plots` feature, on by \
+             default: cargo build --release, or --features plots)",
+            p.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// The outputs `run` and `replay` add beside the config's: UDP, Rerun, MCAP, live views.
 #[derive(clap::Args, Debug)]
 pub struct OutputArgs {

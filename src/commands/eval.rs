@@ -1,7 +1,7 @@
 //! `vgyro eval`: the accuracy benchmark on the simulated board (known truth). Runs every
 //! scenario file (default: all of `config/eval/*.toml`) through [`vgyro::eval`], prints
 //! and optionally writes the markdown tables (`--markdown`), the JSON results (`--json`)
-//! and the plots (`--plots DIR`, PNG and SVG), and reproduces the seed paper's
+//! and the plots (`--plots DIR`, PNG and SVG; feature `plots`), and reproduces the seed paper's
 //! 35 -> 1.07 deg/h claim on the scenario named `seed_rho05`.
 
 use std::path::{Path, PathBuf};
@@ -59,6 +59,7 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    super::cli::check_plots_built("--plots", args.plots.as_deref())?;
     let opts = if args.quick {
         EvalOptions::quick()
     } else {
@@ -105,8 +106,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         write(p, &serde_json::to_string_pretty(&v)?)?;
     }
+    #[cfg(feature = "plots")]
     if let Some(dir) = &args.plots {
-        report::write_plots(&results, dir)?;
+        vgyro::eval::plots::write_plots(&results, dir)?;
     }
     Ok(())
 }

@@ -37,11 +37,13 @@
 //! prediction), [`rig`] (one simulated board and its
 //! estimators), [`stats`] (pooled Allan, drift fit, sine fit), [`scenario`] (the experiments
 //! and their result types), [`claim`] (the seed's 35 -> 1.07 deg/h reproduced),
-//! [`report`] (markdown tables and plots).
+//! [`report`] (markdown tables), `plots` (the charts, feature `plots`).
 
 pub mod angle;
 pub mod claim;
 pub mod lowpass;
+#[cfg(feature = "plots")]
+pub mod plots;
 pub mod report;
 pub mod rig;
 pub mod scenario;
@@ -121,6 +123,7 @@ pub enum EvalError {
     },
     #[error("scenario {scenario}: {message}")]
     Run { scenario: String, message: String },
+    #[cfg(feature = "plots")]
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
     #[error("{path}: {source}")]

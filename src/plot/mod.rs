@@ -1,20 +1,30 @@
-//! Small chart writer for log-log and linear plots (Allan deviation plots, noise fits).
+//! Charts for `vgyro eval --plots` and `vgyro allan --plot`: log-log and linear plots
+//! (Allan deviations with confidence error bars and fitted lines, angle error growth,
+//! tracking), drawn with [`plotters`] (feature `plots`; the daemon's build leaves it out).
 //!
-//! [`to_svg`] renders a [`Chart`] as hand-written SVG: axes, decade grid lines labelled
-//! `10^k` on log axes, 1-2-5 ticks on linear axes, a legend, distinct colours per series,
-//! and error bars from `y_low`/`y_high`. Values that an axis cannot show (non-finite, or
-//! `<= 0` on a log axis) are skipped. Each labelled series gets the next palette colour;
-//! a series with an empty label is left out of the legend and drawn in the colour of the
-//! labelled series before it (a fit or marked points beside their data). [`write`] picks the format from the file extension:
-//! `.svg` writes the text, `.png` rasterises it with `resvg`, using the system fonts
-//! (DejaVu Sans where installed); with no font the lines are still drawn and a warning
-//! says the text is missing. [`write_grid`] lays several charts out as panels of one
-//! image. Units are whatever the caller's data are in; the chart does not convert.
+//! A [`Chart`] is a title, axis labels, log or linear axes and [`Series`] (lines, dashed
+//! fits, markers, error bars from `y_low`/`y_high`). Decades of a log axis are labelled
+//! `10³`, `10⁻²`; values an axis cannot show (non-finite, `<= 0` on a log axis) are
+//! skipped. Each labelled series gets the next palette colour; a series with an empty
+//! label is left out of the legend and drawn in the colour of the labelled series before
+//! it (a fit or marked points beside their data). [`write`] picks the format from the
+//! file extension, [`write_grid`] lays several charts out as panels of one image. Units
+//! are whatever the caller's data are in; the chart does not convert.
+//!
+//! Every chart is drawn once, by plotters' SVG back end; `.svg` writes that text, `.png`
+//! rasterises it with `resvg` (`raster.rs`, system fonts, DejaVu Sans for `sans-serif`),
+//! so the two files of a chart are the same picture. Why not plotters' own bitmap back
+//! end: it needs a font rasteriser of its own (`ab_glyph` with a font file the caller
+//! finds and registers, or `font-kit` with FreeType and fontconfig) and an encoder
+//! (`image`), beside text laid out with different metrics than the SVG's; resvg is
+//! already the one pure-Rust renderer of the SVG here. Measured, 2026-12-18, 2-core VM,
+//! `cargo build --release`: see the README's "Plots" paragraph for what the feature
+//! costs the binary and the build.
 
-mod axis;
+mod draw;
 mod raster;
-mod svg;
 
+use plotters::prelude::{IntoDrawingArea, SVGBackend};
 use std::path::{Path, PathBuf};
 
 /// How a series is drawn.
@@ -82,6 +92,14 @@ pub enum PlotError {
         /// Output path.
         path: PathBuf,
     },
+    /// Drawing the chart failed (a bug in this module).
+    #[error("plot {path}: cannot draw: {message}")]
+    Draw {
+        /// Output path.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
     /// The generated SVG did not parse (a bug in this module).
     #[error("plot {path}: generated SVG did not parse: {message}")]
     Svg {
@@ -106,9 +124,48 @@ pub enum PlotError {
     },
 }
 
-/// The chart as a standalone SVG document.
-pub fn to_svg(chart: &Chart) -> String {
-    svg::document(std::slice::from_ref(chart), 1)
+/// The chart as a standalone SVG document; an error is plotters' (a bug here).
+pub fn to_svg(chart: &Chart) -> Result<String, String> {
+    document(std::slice::from_ref(chart), 1)
+}
+
+/// Panels in a grid of `columns`, as one SVG document.
+fn document(charts: &[Chart], columns: usize) -> Result<String, String> {
+    let columns = columns.clamp(1, charts.len().max(1));
+    let rows = charts.len().div_ceil(columns).max(1);
+    let size = (draw::PANEL_W * columns as u32, draw::PANEL_H * rows as u32);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        let panels = root.split_evenly((rows, columns));
+        for (chart, area) in charts.iter().zip(&panels) {
+            draw::panel(chart, area).map_err(|e| e.to_string())?;
+        }
+        root.present().map_err(|e| e.to_string())?;
+    }
+    // plotters' dashed series can end in a dash shorter than a pixel, written as a
+    // polyline whose points are all one pixel: invisible everywhere, and resvg's stroker
+    // logs a warning for each. plotters writes one element per line.
+    let mut out = String::with_capacity(svg.len());
+    for line in svg.lines().filter(|l| !zero_length_polyline(l)) {
+        out.push_str(line);
+        out.push('\n');
+    }
+    Ok(out)
+}
+
+/// `<polyline ... points="x,y x,y "/>` with every point the same.
+fn zero_length_polyline(line: &str) -> bool {
+    let Some(points) = line
+        .strip_prefix("<polyline ")
+        .and_then(|l| l.split("points=\"").nth(1))
+        .and_then(|p| p.split('"').next())
+    else {
+        return false;
+    };
+    let mut it = points.split_whitespace();
+    let first = it.next();
+    first.is_some() && it.all(|p| Some(p) == first)
 }
 
 /// Writes `chart` to `path`: `.svg` as SVG text, `.png` rasterised.
@@ -121,7 +178,10 @@ pub fn write_grid(charts: &[Chart], columns: usize, path: &Path) -> Result<(), P
     if charts.is_empty() {
         return Err(PlotError::Empty { path: path.into() });
     }
-    let doc = svg::document(charts, columns);
+    let doc = document(charts, columns).map_err(|message| PlotError::Draw {
+        path: path.into(),
+        message,
+    })?;
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

@@ -268,11 +268,23 @@ fn plots_are_written_as_png_and_svg() {
         let bytes =
             std::fs::read(&out_path).unwrap_or_else(|e| panic!("{}: {e}", out_path.display()));
         assert!(bytes.len() > 10_000, "{name}: {} bytes", bytes.len());
+        // One 960 x 600 panel; per axis, one panel for each of the three columns' axes.
+        let width = if name == "axes.png" { 3 * 960 } else { 960 };
         if name.ends_with(".png") {
             assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+            // IHDR: width and height, big-endian, at bytes 16..24.
+            let be =
+                |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+            assert_eq!((be(16), be(20)), (width, 600), "{name}");
         } else {
             let text = String::from_utf8_lossy(&bytes);
-            assert!(text.contains("<svg") && text.contains("white.csv:c2"));
+            assert!(
+                text.contains(&format!("<svg width=\"{width}\" height=\"600\"")),
+                "{name}"
+            );
+            assert!(text.contains("white.csv:c2"), "{name}: no series label");
+            // The log axes are labelled at their decades.
+            assert!(text.contains("10⁻"), "{name}: no decade label");
         }
     }
     let _ = std::fs::remove_dir_all(&dir);

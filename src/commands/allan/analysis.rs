@@ -38,7 +38,9 @@ pub struct ChannelResult {
     pub samples: usize,
     /// The requested statistic's curve.
     pub points: Vec<DevPoint>,
-    /// OADEV octave curve the fit used (the same as `points` when those are OADEV).
+    /// OADEV octave curve the fit used (the same as `points` when those are OADEV); the
+    /// plot marks the bias-instability read-off on it.
+    #[cfg_attr(not(feature = "plots"), allow(dead_code))]
     pub fit_points: Vec<DevPoint>,
     pub fit: Option<NoiseFit>,
     pub readoff: Option<Readoff>,

@@ -65,11 +65,12 @@
 //!  daemon/ --------------+----------------+          import/   eval/ -- plot/
 //!    source, ring,       |                |            |         |
 //!    front_end, threads  v                v            |         |
-//!    pipeline        outputs/         config           |         |
-//!                      udp, mcap,      (assembles the  |         |
-//!                      ros2, ros2_msgs,                |         |
-//!                      telemetry                       |         |
-//!                        |             sections)       |         |
+//!    pipeline,       outputs/         config           |         |
+//!    shutdown,         udp, mcap,      (assembles the  |         |
+//!    estimators/       ros2,           sections, whose |         |
+//!      config          ros2_msgs,      owners use only |         |
+//!      ([fusion],      telemetry       config::key)    |         |
+//!       [attitude])      |                             |         |
 //!                        v                             v         v
 //!  sim/ (model pure; board = its byte stream) ---> estimation/ (pure: no I/O)
 //!                                                  fusion, attitude, allan, online,
@@ -88,11 +89,16 @@
 //!   counters), side by side; [`outputs::ros2_msgs`] the messages MCAP and DDS share.
 //! - [`sim`]: the pure simulated-board model (truth for every accuracy test) and
 //!   [`sim::board`], its byte stream on a file, stdout or a pseudo-terminal.
-//! - [`config`]: the TOML file, raw serde structs validated into typed values; errors
-//!   name file, key and line.
+//! - [`config`]: the TOML file: it assembles the sections, each owned (raw serde struct,
+//!   validated type, validation) by the module that uses it, which depends only on the
+//!   leaf [`config::key`]; `[fusion]` and `[attitude]` are in
+//!   [`daemon::estimators::config`], since the pure core imports nothing outside itself.
+//!   Errors name file, line, the full key and the value in its unit.
 //! - [`import`]: logs a user already has (CSV per unit, CSV with several triads, ROS 2
 //!   MCAP bags) aligned onto one grid and written as a dump with its `.meta.toml`.
-//! - [`eval`]: the accuracy benchmark against known truth; [`plot`]: its SVG/PNG charts.
+//! - [`eval`]: the accuracy benchmark against known truth; `plot` (feature `plots`, on by
+//!   default): its charts and `vgyro allan --plot`'s, on `plotters` (SVG; PNG through
+//!   resvg). The daemon never draws, and `--no-default-features` builds it without them.
 //!
 //! The wire format lives in the `vgyro-protocol` crate (`protocol/SPEC.md`).
 #![deny(unsafe_code)]
@@ -103,5 +109,6 @@ pub mod estimation;
 pub mod eval;
 pub mod import;
 pub mod outputs;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod sim;

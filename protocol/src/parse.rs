@@ -44,7 +44,7 @@ pub(crate) fn gyros_for_len(ty: u8, len: usize) -> Option<usize> {
         TYPE_DESCRIPTOR => (DESCRIPTOR_FIXED_LEN, 4),
         _ => return None,
     };
-    if len < fixed + per || len > fixed + per * MAX_GYROS || (len - fixed) % per != 0 {
+    if len < fixed + per || len > fixed + per * MAX_GYROS || !(len - fixed).is_multiple_of(per) {
         return None;
     }
     Some((len - fixed) / per)

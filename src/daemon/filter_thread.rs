@@ -149,7 +149,7 @@ fn run(
             FullPolicy::Drop => {
                 if let Err(TrySendError::Full(_)) = out.try_send(msg) {
                     *drops += 1;
-                    if *drops == 1 || *drops % 1000 == 0 {
+                    if *drops == 1 || (*drops).is_multiple_of(1000) {
                         tracing::warn!(
                             dropped_total = *drops,
                             "output channel full: outputs dropped"

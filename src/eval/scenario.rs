@@ -463,7 +463,7 @@ pub fn consistency(
             if row.t_s >= opts.mc_s {
                 break;
             }
-            if row.t_s < t0 || k % every != 0 {
+            if row.t_s < t0 || !k.is_multiple_of(every) {
                 continue;
             }
             let b = (((row.t_s - t0) / width) as usize).min(nbins - 1);

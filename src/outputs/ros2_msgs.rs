@@ -58,7 +58,7 @@ impl<'a> Cdr<'a> {
     }
     /// Pads to a multiple of `n` counted from the byte after the encapsulation header.
     fn align(&mut self, n: usize) {
-        while (self.0.len() - 4) % n != 0 {
+        while !(self.0.len() - 4).is_multiple_of(n) {
             self.0.push(0);
         }
     }

@@ -50,7 +50,7 @@ impl BoardStream {
     /// sample unless the model dropped it) and returns the truth at that sample.
     pub fn next_bytes(&mut self, out: &mut Vec<u8>) -> Truth {
         let mut buf = [0u8; MAX_FRAME_LEN];
-        if self.k % self.descriptor_every == 0 {
+        if self.k.is_multiple_of(self.descriptor_every) {
             let d = self.sim.descriptor();
             // The model's descriptor is valid by construction (1..=16 gyros).
             if let Ok(n) = encode_descriptor(&d, &mut buf) {

@@ -297,7 +297,9 @@ save = "{rrd}"
                 }
             }
         }
-        if el.as_secs() % 5 == 0 && rss.last().is_none_or(|(t, _)| el.as_secs_f64() - t >= 4.5) {
+        if el.as_secs().is_multiple_of(5)
+            && rss.last().is_none_or(|(t, _)| el.as_secs_f64() - t >= 4.5)
+        {
             if let Some(r) = rss_kib(pid) {
                 rss.push((el.as_secs_f64(), r));
             }

@@ -69,14 +69,14 @@ fn estimator_steps_do_not_allocate() {
         assert_eq!(bank.stacked, skew);
         let mut s = sample(n);
         let mut step = |k: u32, s: &mut vgyro::daemon::front_end::SiSample| {
-            s.mag_fresh = k % 2 == 0;
-            s.valid_mask = if k % 97 == 0 {
+            s.mag_fresh = k.is_multiple_of(2);
+            s.valid_mask = if k.is_multiple_of(97) {
                 0b110
             } else {
                 ((1u32 << n) - 1) as u16
             };
-            s.dt_s = if k % 501 == 0 { 0.02 } else { 0.005 };
-            s.gap = k % 501 == 0;
+            s.dt_s = if k.is_multiple_of(501) { 0.02 } else { 0.005 };
+            s.gap = k.is_multiple_of(501);
             for (g, y) in s.gyro_sensor.iter_mut().take(n).enumerate() {
                 *y = [1e-4 * g as f64, -2e-4, 3e-4 * (k % 7) as f64];
             }

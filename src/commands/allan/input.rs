@@ -171,7 +171,7 @@ fn layout(
     stem: &str,
 ) -> (Vec<String>, Vec<usize>, Vec<String>) {
     let k = spec.columns.len();
-    let triples = k % 3 == 0;
+    let triples = k.is_multiple_of(3);
     let mut names = Vec::with_capacity(k);
     let mut gyro = Vec::with_capacity(k);
     let mut axis = Vec::with_capacity(k);

@@ -152,7 +152,7 @@ impl Ingest {
                 };
                 if !self.ring.push(rx) {
                     let n = self.counters.ring_drops.fetch_add(1, Ordering::Relaxed) + 1;
-                    if n <= LOG_FIRST || n % LOG_EVERY == 0 {
+                    if n <= LOG_FIRST || n.is_multiple_of(LOG_EVERY) {
                         tracing::warn!(source = %self.name, dropped_total = n, "ring full: frame dropped");
                     }
                 }
@@ -160,7 +160,7 @@ impl Ingest {
             }
             Err(e) => {
                 let n = self.counters.decode_errors.fetch_add(1, Ordering::Relaxed) + 1;
-                if n <= LOG_FIRST || n % LOG_EVERY == 0 {
+                if n <= LOG_FIRST || n.is_multiple_of(LOG_EVERY) {
                     tracing::warn!(
                         source = %self.name,
                         kind = ?e.kind,

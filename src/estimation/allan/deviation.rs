@@ -377,7 +377,7 @@ pub fn compute_threads(
         Task::One(i) => Done::One(sum_at(stat, &p.phase, ms[*i], stat.n_terms(n, ms[*i]))),
         Task::Id(i) => Done::Id(match &p.phase {
             Phase::Plain(x) => Ok(match &p.dec {
-                Some(dec) if ms[*i] % DECIMATION == 0 => {
+                Some(dec) if ms[*i].is_multiple_of(DECIMATION) => {
                     noise_id_decimated(x.len(), dec, ms[*i], p.is_angle, dmax)
                 }
                 _ => noise_id_at(x, ms[*i], p.is_angle, dmax),

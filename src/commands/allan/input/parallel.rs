@@ -22,7 +22,7 @@ pub(super) fn read_f64le_parallel(
     spec: &ColumnSpec,
 ) -> Result<Option<Vec<f64>>, InputError> {
     use std::os::unix::fs::FileExt;
-    if spec.threads <= 1 || len < PARALLEL_MIN_BYTES || len % 8 != 0 {
+    if spec.threads <= 1 || len < PARALLEL_MIN_BYTES || !len.is_multiple_of(8) {
         return Ok(None);
     }
     let Ok(rows) = usize::try_from(len / 8) else {

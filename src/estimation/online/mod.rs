@@ -184,7 +184,7 @@ fn check_settings(s: &OnlineSettings) -> Result<(), OnlineError> {
     }
     s.stationarity
         .check()
-        .or_else(|key| bad(key, f64::NAN, "finite and > 0 (hold_s >= 1)"))
+        .or_else(|(key, value, requirement)| bad(key, value, requirement))
 }
 
 impl OnlineNoise {

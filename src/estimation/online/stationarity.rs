@@ -57,8 +57,9 @@ impl Default for StationaritySettings {
 }
 
 impl StationaritySettings {
-    /// `Err(key)` naming the first invalid setting.
-    pub(crate) fn check(&self) -> Result<(), &'static str> {
+    /// `Err((key, value, requirement))` for the first invalid setting (the value as
+    /// configured, in the key's unit).
+    pub(crate) fn check(&self) -> Result<(), (&'static str, f64, &'static str)> {
         let positive = [
             ("stationarity.gravity_m_s2", self.gravity_m_s2),
             ("stationarity.accel_norm_tol_m_s2", self.accel_norm_tol_m_s2),
@@ -71,11 +72,11 @@ impl StationaritySettings {
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(key);
+                return Err((key, v, "finite and > 0"));
             }
         }
         if self.hold_s == 0 {
-            return Err("stationarity.hold_s");
+            return Err(("stationarity.hold_s", 0.0, ">= 1 s"));
         }
         Ok(())
     }
@@ -275,11 +276,14 @@ mod tests {
             accel_std_max_m_s2: -1.0,
             ..StationaritySettings::default()
         };
-        assert_eq!(bad.check(), Err("stationarity.accel_std_max_m_s2"));
+        assert_eq!(
+            bad.check(),
+            Err(("stationarity.accel_std_max_m_s2", -1.0, "finite and > 0"))
+        );
         let bad = StationaritySettings {
             hold_s: 0,
             ..StationaritySettings::default()
         };
-        assert_eq!(bad.check(), Err("stationarity.hold_s"));
+        assert_eq!(bad.check(), Err(("stationarity.hold_s", 0.0, ">= 1 s")));
     }
 }

@@ -922,31 +922,15 @@ fn reduce(csv: &str) -> String {
     out
 }
 
-fn replay_csv(cfg: &Config, dump: &Path, chunking: Chunking, out: &Path) -> String {
-    let s = pipeline::replay(
-        cfg,
-        dump,
-        Pacing::Fast,
-        chunking,
-        &OutputOptions {
-            csv: Some(out.to_path_buf()),
-            log_seconds: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    assert_eq!(s.filter.output_drops, 0);
-    std::fs::read_to_string(out).unwrap()
-}
-
 #[test]
 fn real_golden_replays_the_same_whatever_the_chunking() {
     let d = tmp("golden");
     let cfg = Config::load(&root().join(format!("tests/data/{GOLDEN}.toml"))).unwrap();
     let dump = root().join(format!("tests/data/{GOLDEN}.bin"));
-    let whole = replay_csv(&cfg, &dump, Chunking::Fixed(1 << 20), &d.join("whole.csv"));
-    let bytewise = replay_csv(&cfg, &dump, Chunking::Fixed(1), &d.join("byte.csv"));
-    let random = replay_csv(
+    let whole =
+        crate::common::replay_csv(&cfg, &dump, Chunking::Fixed(1 << 20), &d.join("whole.csv"));
+    let bytewise = crate::common::replay_csv(&cfg, &dump, Chunking::Fixed(1), &d.join("byte.csv"));
+    let random = crate::common::replay_csv(
         &cfg,
         &dump,
         Chunking::Random { seed: 12, max: 300 },

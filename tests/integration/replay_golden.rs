@@ -27,28 +27,6 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
-fn replay_csv(cfg: &Config, dump: &Path, chunking: Chunking, out: &Path) -> String {
-    let s = pipeline::replay(
-        cfg,
-        dump,
-        Pacing::Fast,
-        chunking,
-        &OutputOptions {
-            csv: Some(out.to_path_buf()),
-            log_seconds: false,
-            udp: None,
-            rrd: None,
-            viewer: None,
-            web_viewer: None,
-            mcap: None,
-        },
-    )
-    .unwrap();
-    assert_eq!(s.filter.output_drops, 0);
-    assert_eq!(s.filter.ring_drops, vec![0]);
-    std::fs::read_to_string(out).unwrap()
-}
-
 /// One line per column of a replay CSV: `name: mean .. rms .. min .. max` of its numbers
 /// (4 significant digits; `n/a` for a column with no finite value) or, for a column of
 /// integers or booleans with at most 16 distinct values, each value with its count.
@@ -146,19 +124,19 @@ fn replay_matches_golden_whatever_the_chunking() {
     for name in DUMPS {
         let cfg = Config::load(&root().join(format!("tests/data/{name}.toml"))).unwrap();
         let dump = root().join(format!("tests/data/{name}.bin"));
-        let whole = replay_csv(
+        let whole = crate::common::replay_csv(
             &cfg,
             &dump,
             Chunking::Fixed(1 << 20),
             &tmp(&format!("{name}-whole.csv")),
         );
-        let bytewise = replay_csv(
+        let bytewise = crate::common::replay_csv(
             &cfg,
             &dump,
             Chunking::Fixed(1),
             &tmp(&format!("{name}-byte.csv")),
         );
-        let random = replay_csv(
+        let random = crate::common::replay_csv(
             &cfg,
             &dump,
             Chunking::Random { seed: 7, max: 300 },

@@ -175,26 +175,32 @@ impl Baseline {
 
 /// The gain grids searched (log-spaced, a factor of about 2 apart).
 pub fn grid(kind: &str) -> Vec<Gains> {
-    let logs = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
+    log_grid(kind, 11, 1e-3, 1e-2)
+}
+
+/// `kind`'s grid of `n` log-spaced gains: Madgwick's beta and Fusion's gain from `lo` to 1,
+/// Mahony's kp from `kp_lo` to 10 (each with five ki).
+fn log_grid(kind: &str, n: usize, lo: f64, kp_lo: f64) -> Vec<Gains> {
+    let logs = |lo: f64, hi: f64| -> Vec<f64> {
         (0..n)
             .map(|i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
             .collect()
     };
     match kind {
-        "madgwick" => logs(1e-3, 1.0, 11)
+        "madgwick" => logs(lo, 1.0)
             .into_iter()
             .map(|beta| Gains::Madgwick { beta })
             .collect(),
         "mahony" => {
             let mut g = Vec::new();
-            for kp in logs(1e-2, 10.0, 11) {
+            for kp in logs(kp_lo, 10.0) {
                 for ki in [0.0, 1e-4, 1e-3, 1e-2, 1e-1] {
                     g.push(Gains::Mahony { kp, ki });
                 }
             }
             g
         }
-        _ => logs(1e-3, 1.0, 11)
+        _ => logs(lo, 1.0)
             .into_iter()
             .map(|gain| Gains::Fusion { gain })
             .collect(),
@@ -214,30 +220,7 @@ pub enum Metric {
 /// The grids of [`grid`] extended a decade down (13 points each, same spacing in log): on
 /// the platform scenarios the best gains sit at the lower end of the narrow grid.
 pub fn grid_wide(kind: &str) -> Vec<Gains> {
-    let logs = |lo: f64, hi: f64, n: usize| -> Vec<f64> {
-        (0..n)
-            .map(|i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
-            .collect()
-    };
-    match kind {
-        "madgwick" => logs(1e-4, 1.0, 13)
-            .into_iter()
-            .map(|beta| Gains::Madgwick { beta })
-            .collect(),
-        "mahony" => {
-            let mut g = Vec::new();
-            for kp in logs(1e-3, 10.0, 13) {
-                for ki in [0.0, 1e-4, 1e-3, 1e-2, 1e-1] {
-                    g.push(Gains::Mahony { kp, ki });
-                }
-            }
-            g
-        }
-        _ => logs(1e-4, 1.0, 13)
-            .into_iter()
-            .map(|gain| Gains::Fusion { gain })
-            .collect(),
-    }
+    log_grid(kind, 13, 1e-4, 1e-3)
 }
 
 /// RMS total attitude error (rad) of `g` on `recs`, over samples with `t >= from_s`.

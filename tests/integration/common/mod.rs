@@ -16,6 +16,35 @@ pub fn tmpdir(area: &str, name: &str) -> PathBuf {
     d
 }
 
+/// `dump` replayed as fast as possible with `chunking`, its CSV written to `out` and
+/// returned; no row may be dropped on the way (ring or output).
+pub fn replay_csv(
+    cfg: &vgyro::config::Config,
+    dump: &Path,
+    chunking: vgyro::daemon::source::replay::Chunking,
+    out: &Path,
+) -> String {
+    let s = vgyro::daemon::pipeline::replay(
+        cfg,
+        dump,
+        vgyro::daemon::source::replay::Pacing::Fast,
+        chunking,
+        &vgyro::daemon::pipeline::OutputOptions {
+            csv: Some(out.to_path_buf()),
+            log_seconds: false,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{}: {e}", dump.display()));
+    assert_eq!(s.filter.output_drops, 0);
+    assert!(
+        s.filter.ring_drops.iter().all(|&d| d == 0),
+        "{:?}",
+        s.filter.ring_drops
+    );
+    std::fs::read_to_string(out).unwrap_or_else(|e| panic!("{}: {e}", out.display()))
+}
+
 /// A port on loopback that nobody was bound to a moment ago (TCP and UDP share the
 /// ephemeral range; the listener is dropped before the port is handed out).
 pub fn free_port() -> u16 {

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
+use vgyro::sim::rng::Stream;
 
 const BIN: &str = env!("CARGO_BIN_EXE_vgyro");
 const DEG_PER_SQRT_H: f64 = std::f64::consts::PI / 180.0 / 60.0;
@@ -38,21 +39,6 @@ fn ok_json(args: &[&str]) -> Value {
         .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
 }
 
-/// xorshift64* + Box-Muller: standard normal samples, reproducible.
-struct Gauss(u64);
-impl Gauss {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        ((self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn next(&mut self) -> f64 {
-        let (u, v) = (self.uniform(), self.uniform());
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-    }
-}
-
 const RATE: f64 = 100.0;
 const ROWS: usize = 50_000;
 /// Per-sample stds of the three generated columns, rad/s.
@@ -61,12 +47,12 @@ const SIGMAS: [f64; 3] = [0.01, 0.02, 0.005];
 /// CSV: `t, w1, w2, w3` with a header line; returns the path.
 fn white_csv(dir: &Path) -> PathBuf {
     let path = dir.join("white.csv");
-    let mut g = Gauss(0x9e37_79b9_7f4a_7c15);
+    let mut g = Stream::new(0x9e37_79b9_7f4a_7c15, 0);
     let mut s = String::from("t,w1,w2,w3\n");
     for k in 0..ROWS {
         let w: Vec<String> = SIGMAS
             .iter()
-            .map(|sd| format!("{:.9}", sd * g.next()))
+            .map(|sd| format!("{:.9}", sd * g.normal()))
             .collect();
         s.push_str(&format!("{:.3},{}\n", k as f64 / RATE, w.join(",")));
     }
@@ -193,7 +179,7 @@ fn white_noise_columns_give_known_arw() {
 fn bad_values_are_reported_by_line_or_rejected_with_strict() {
     let dir = tmp("bad");
     let path = dir.join("bad.txt");
-    let mut g = Gauss(7);
+    let mut g = Stream::new(7, 0);
     let mut s = String::from("# comment line\n");
     for k in 0..2_000 {
         // Line numbers are 1-based; line 1 is the comment, so sample k is on line k + 2.
@@ -201,7 +187,7 @@ fn bad_values_are_reported_by_line_or_rejected_with_strict() {
             10 => s.push_str("0.1 abc\n"),
             20 => s.push_str("0.2 NaN\n"),
             30 => s.push_str("0.3\n"),
-            _ => s.push_str(&format!("{k} {:.6}\n", g.next())),
+            _ => s.push_str(&format!("{k} {:.6}\n", g.normal())),
         }
     }
     std::fs::write(&path, s).unwrap_or_else(|e| panic!("{e}"));
@@ -363,8 +349,8 @@ fn simulated_dump_recovers_demo_model_and_report_loads() {
 #[test]
 fn f64le_reads_the_same_numbers_as_text_and_skips_non_finite_rows() {
     let dir = tmp("f64le");
-    let mut g = Gauss(11);
-    let y: Vec<f64> = (0..3_000).map(|_| 0.01 * g.next()).collect();
+    let mut g = Stream::new(11, 0);
+    let y: Vec<f64> = (0..3_000).map(|_| 0.01 * g.normal()).collect();
     let write = |name: &str, bytes: Vec<u8>| {
         let p = dir.join(name);
         std::fs::write(&p, bytes).unwrap_or_else(|e| panic!("{e}"));
@@ -424,9 +410,9 @@ fn large_f64le_files_read_in_parallel_give_the_sequential_numbers() {
     // sequential reader (--threads 1) is the one checked against text above. Same samples,
     // so the same JSON (the engine's numbers do not depend on the thread count).
     let dir = tmp("f64le-parallel");
-    let mut g = Gauss(29);
+    let mut g = Stream::new(29, 0);
     let rows = 1_200_001; // odd: the two threads' parts differ in length
-    let mut y: Vec<f64> = (0..rows).map(|_| 0.01 * g.next()).collect();
+    let mut y: Vec<f64> = (0..rows).map(|_| 0.01 * g.normal()).collect();
     let write = |name: &str, v: &[f64]| {
         let p = dir.join(name);
         let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();

@@ -12,8 +12,8 @@
 use std::time::{Duration, Instant};
 
 use vgyro::estimation::allan::{
-    compute_threads, fit_noise, ieee952_readoff, AllanConfig, Data, DevPoint, NoiseFit, Readoff,
-    StreamingCovariance,
+    compute_threads, edf_for, fit_noise_model_edf, ieee952_readoff, AllanConfig, Data, DevPoint,
+    NoiseFit, Readoff, StreamingCovariance,
 };
 
 use super::input::Channels;
@@ -79,7 +79,17 @@ pub fn analyse_channel(
         compute_threads(data, tau0, &fit_cfg, threads)?
     };
     let t1 = Instant::now();
-    let (fit, readoff, fit_error) = match (fit_noise(&fit_points), ieee952_readoff(&fit_points)) {
+    // The fit's weights take the edf of the noise its model says dominates at each tau,
+    // not the per-tau identification's (fit.rs, "Whose edf"); the points keep theirs.
+    let n_angle = match data_type {
+        DataType::Rate => y.len() + 1,
+        DataType::Angle => y.len(),
+    };
+    let edf_of = |p: &DevPoint, alpha: i32| edf_for(fit_cfg.statistic, alpha, p.m, n_angle).ok();
+    let (fit, readoff, fit_error) = match (
+        fit_noise_model_edf(&fit_points, edf_of),
+        ieee952_readoff(&fit_points),
+    ) {
         (Ok(f), Ok(r)) => (Some(f), Some(r), None),
         (f, r) => {
             let why = [f.err(), r.err()]

@@ -4,7 +4,7 @@
 //!
 //! `sigma^2(tau) = 3Q^2/tau^2 + N^2/tau + (2 ln2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2`
 //!
-//! linear in `c = (Q^2, N^2, B^2, K^2, R^2) >= 0`. Weighted least squares with
+//! linear in `c = (Q^2, N^2, B^2, K^2, R^2) >= 0`. Weighted least squares (nalgebra's QR) with
 //! `Var(AVAR_i) = 2 AVAR_i^2 / edf_i` (chi-square with edf degrees of freedom), iterated
 //! with the model's AVAR in place of the noisy measured one (IRLS, 4 passes). Non-negativity
 //! is exact: with 5 terms every passive set is tried and the best feasible one kept (the
@@ -12,6 +12,22 @@
 //! `(A^T W A)^{-1}`, inflated by the reduced chi-square when above 1 (overlapping points
 //! are correlated). A term is an [`Estimate::Estimate`] when its coefficient exceeds twice
 //! its standard error, otherwise an [`Estimate::UpperBound`] of `sqrt(c + 2 sigma_c)`.
+//!
+//! Whose edf. [`fit_noise`] weights each point by the edf it carries, i.e. by the noise
+//! type identified at that tau. [`fit_noise_model_edf`] (what `vgyro allan` and the online
+//! identification use) takes the edf of the noise type the *model* says dominates there:
+//! a first fit with white-FM edf everywhere, then a second with, at each tau, the edf of
+//! the largest term of the first fit (Q: white PM, alpha 2; N: white FM, 0; B: flicker
+//! FM, -1; K and R: random-walk FM, -2). The lag-1 identification at a long tau rests on
+//! few points (48 block means at m = 1024 of 50,000 samples, where `r1` has a standard
+//! error near 0.14) and one misread type changes that point's edf several-fold: white FM
+//! read as white PM gave its tau a far narrower interval, and the weighted fit followed
+//! it, 21 % low in ARW on a column of pure white noise. The identified types still give
+//! the curve's plotted intervals, as in Stable32; only the fit's weights follow the model
+//! (the edf is a property of the noise, and the fit is the noise model: Greenhall & Riley,
+//! "Uncertainty of stability variances based on finite differences", PTTI 2003).
+
+use nalgebra::{DMatrix, DVector};
 
 use super::deviation::DevPoint;
 use super::AllanError;
@@ -118,6 +134,27 @@ pub struct NoiseFit {
 
 const TWO_LN2_OVER_PI: f64 = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
 
+/// Each term's share of the model AVAR at `tau` for coefficients `c` = (Q^2, N^2, B^2,
+/// K^2, R^2), SI.
+pub fn model_terms(c: &[f64; 5], tau: f64) -> [f64; 5] {
+    [
+        3.0 * c[0] / (tau * tau),
+        c[1] / tau,
+        TWO_LN2_OVER_PI * c[2],
+        c[3] * tau / 3.0,
+        c[4] * tau * tau / 2.0,
+    ]
+}
+
+/// Power-law noise exponent alpha (rate data) of the term that dominates the model `c` at
+/// `tau`: 2 (Q, white PM), 0 (N, white FM), -1 (B, flicker FM), -2 (K and R: random-walk
+/// FM, the lowest alpha the Allan variance's edf covers).
+pub fn dominant_alpha(c: &[f64; 5], tau: f64) -> i32 {
+    let t = model_terms(c, tau);
+    let best = (0..5).max_by(|&a, &b| t[a].total_cmp(&t[b])).unwrap_or(1);
+    [2, 0, -1, -2, -2][best]
+}
+
 fn basis(tau: f64) -> [f64; 5] {
     [
         3.0 / (tau * tau),
@@ -128,10 +165,9 @@ fn basis(tau: f64) -> [f64; 5] {
     ]
 }
 
-/// Weighted LS on the columns in `set` (bit mask). Returns (coeffs, covariance, chi2) or
-/// None if rank deficient.
-// Index loops keep the Householder algebra readable as written in textbooks.
-#[allow(clippy::needless_range_loop)]
+/// Weighted LS on the columns in `set` (bit mask), by nalgebra's Householder QR of the
+/// weighted design with unit-norm columns. Returns (coeffs, covariance, chi2) or None if
+/// rank deficient (a diagonal entry of R below 1e-10).
 fn solve_subset(rows: &[([f64; 5], f64, f64)], set: u32) -> Option<([f64; 5], [[f64; 5]; 5], f64)> {
     let cols: Vec<usize> = (0..5).filter(|j| set & (1 << j) != 0).collect();
     let p = cols.len();
@@ -140,75 +176,32 @@ fn solve_subset(rows: &[([f64; 5], f64, f64)], set: u32) -> Option<([f64; 5], [[
         return None;
     }
     // Weighted, column-scaled design.
-    let mut a = vec![vec![0.0; p]; n];
-    let mut b = vec![0.0; n];
-    for (i, (f, y, w)) in rows.iter().enumerate() {
-        for (c, &j) in cols.iter().enumerate() {
-            a[i][c] = f[j] * w;
-        }
-        b[i] = y * w;
-    }
+    let mut a = DMatrix::from_fn(n, p, |i, c| rows[i].0[cols[c]] * rows[i].2);
+    let mut b = DVector::from_fn(n, |i, _| rows[i].1 * rows[i].2);
     let mut scale = vec![0.0; p];
-    for c in 0..p {
-        scale[c] = (0..n).map(|i| a[i][c] * a[i][c]).sum::<f64>().sqrt();
-        if scale[c] <= 0.0 {
+    for (c, sc) in scale.iter_mut().enumerate() {
+        *sc = a.column(c).norm();
+        if *sc <= 0.0 {
             return None;
         }
-        for row in a.iter_mut() {
-            row[c] /= scale[c];
-        }
+        a.column_mut(c).unscale_mut(*sc);
     }
-    // Householder QR.
-    for c in 0..p {
-        let norm = (c..n).map(|i| a[i][c] * a[i][c]).sum::<f64>().sqrt();
-        if norm < 1e-12 {
-            return None;
-        }
-        let alpha = if a[c][c] > 0.0 { -norm } else { norm };
-        let mut v: Vec<f64> = (c..n).map(|i| a[i][c]).collect();
-        v[0] -= alpha;
-        let vnorm2: f64 = v.iter().map(|x| x * x).sum();
-        if vnorm2 == 0.0 {
-            continue;
-        }
-        for cc in c..p {
-            let dot: f64 = (c..n).map(|i| v[i - c] * a[i][cc]).sum();
-            let f = 2.0 * dot / vnorm2;
-            for i in c..n {
-                a[i][cc] -= f * v[i - c];
-            }
-        }
-        let dot: f64 = (c..n).map(|i| v[i - c] * b[i]).sum();
-        let f = 2.0 * dot / vnorm2;
-        for i in c..n {
-            b[i] -= f * v[i - c];
-        }
+    let qr = a.qr();
+    let r = qr.r();
+    if r.diagonal().iter().any(|d| d.abs() < 1e-10) {
+        return None;
     }
-    // Back substitution and R^{-1}.
-    let mut rinv = vec![vec![0.0; p]; p];
-    for c in (0..p).rev() {
-        if a[c][c].abs() < 1e-10 {
-            return None;
-        }
-        rinv[c][c] = 1.0 / a[c][c];
-        for r in (0..c).rev() {
-            let s: f64 = (r + 1..=c).map(|k| a[r][k] * rinv[k][c]).sum();
-            rinv[r][c] = -s / a[r][r];
-        }
-    }
-    let mut x = vec![0.0; p];
-    for r in (0..p).rev() {
-        let s: f64 = (r + 1..p).map(|k| a[r][k] * x[k]).sum();
-        x[r] = (b[r] - s) / a[r][r];
-    }
-    let chi2: f64 = b[p..].iter().map(|v| v * v).sum();
+    qr.q_tr_mul(&mut b);
+    let x = r.solve_upper_triangular(&b.rows(0, p))?;
+    let rinv = r.solve_upper_triangular(&DMatrix::identity(p, p))?;
+    let chi2 = b.rows(p, n - p).norm_squared();
+    let cov_scaled = &rinv * rinv.transpose();
     let mut coeffs = [0.0; 5];
     let mut cov = [[0.0; 5]; 5];
     for (c, &j) in cols.iter().enumerate() {
         coeffs[j] = x[c] / scale[c];
         for (c2, &j2) in cols.iter().enumerate() {
-            let s: f64 = (0..p).map(|k| rinv[c][k] * rinv[c2][k]).sum();
-            cov[j][j2] = s / (scale[c] * scale[c2]);
+            cov[j][j2] = cov_scaled[(c, c2)] / (scale[c] * scale[c2]);
         }
     }
     Some((coeffs, cov, chi2))
@@ -228,6 +221,30 @@ fn nnls(rows: &[([f64; 5], f64, f64)]) -> Option<Solution> {
         }
     }
     best
+}
+
+/// The fit with the edf of the noise the model says dominates at each tau (module doc,
+/// "Whose edf"): `edf_of(point, alpha)` gives a point's edf for noise exponent `alpha`
+/// (e.g. [`super::deviation::edf_for`] with the curve's statistic and length), `None`
+/// where it has none (the point is then left out). Falls back to the first, white-FM pass
+/// when the second has too few points.
+pub fn fit_noise_model_edf(
+    points: &[DevPoint],
+    edf_of: impl Fn(&DevPoint, i32) -> Option<f64>,
+) -> Result<NoiseFit, AllanError> {
+    let with_alpha = |alpha_at: &dyn Fn(&DevPoint) -> i32| -> Vec<DevPoint> {
+        points
+            .iter()
+            .filter_map(|p| {
+                let alpha = alpha_at(p);
+                let edf = edf_of(p, alpha)?;
+                Some(DevPoint { alpha, edf, ..*p })
+            })
+            .collect()
+    };
+    let first = fit_noise(&with_alpha(&|_| 0))?;
+    let c = first.coeffs;
+    Ok(fit_noise(&with_alpha(&|p| dominant_alpha(&c, p.tau_s))).unwrap_or(first))
 }
 
 /// Fit the five-term model to an Allan-deviation curve (uses `deviation`, `edf`, `tau_s`).

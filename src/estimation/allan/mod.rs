@@ -39,9 +39,11 @@ pub mod taus;
 pub use confidence::{chi2_quantile, confidence_bounds, edf_greenhall, edf_simple, ONE_SIGMA};
 pub use covariance::StreamingCovariance;
 pub use deviation::{
-    compute, compute_threads, AllanConfig, Data, DevPoint, NoiseChoice, Statistic,
+    compute, compute_threads, edf_for, AllanConfig, Data, DevPoint, NoiseChoice, Statistic,
 };
-pub use fit::{fit_noise, Estimate, NoiseFit, NoiseParams};
+pub use fit::{
+    dominant_alpha, fit_noise, fit_noise_model_edf, model_terms, Estimate, NoiseFit, NoiseParams,
+};
 pub use noise_id::{autocorr_noise_id, NoiseId};
 pub use readoff::{ieee952_readoff, Readoff};
 pub use streaming::StreamingAllan;

@@ -35,7 +35,7 @@
 //! a scale parameter to a measured value, lowers it to a bound that is below it, never
 //! raises it to a bound, and moves a correlation only when its sigma is small enough.
 //! How well this is calibrated, and where it is not yet: `tests/integration/online_retune.rs`,
-//! `mc_identification_coverage`. Auto-curves are fitted with [`fit_noise`] twice: first with white-FM edf
+//! `mc_identification_coverage`. Auto-curves are fitted with [`fit_noise_model_edf`]: twice, first with white-FM edf
 //! everywhere, then with the edf of the term that the first fit says dominates at each tau
 //! (alpha 0 ARW, -1 BI, -2 RRW). Pooling over axes averages the three AVARs and adds their
 //! edf (axes are independent in the model).
@@ -58,7 +58,10 @@
 //! longest usable tau are reported too, per axis.
 
 use super::segments::SegmentedCovariance;
-use crate::estimation::allan::{confidence_bounds, fit_noise, DevPoint, Estimate, NoiseFit};
+use crate::estimation::allan::{
+    confidence_bounds, dominant_alpha, fit_noise_model_edf, model_terms, DevPoint, Estimate,
+    NoiseFit,
+};
 
 const TWO_LN2_OVER_PI: f64 = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
 
@@ -154,23 +157,16 @@ fn curve(accs: &[&SegmentedCovariance], idxs: &[usize], i: usize, j: usize) -> V
         .collect()
 }
 
-fn model_terms(c: &[f64; 5], tau: f64) -> [f64; 5] {
-    [
-        3.0 * c[0] / (tau * tau),
-        c[1] / tau,
-        TWO_LN2_OVER_PI * c[2],
-        c[3] * tau / 3.0,
-        c[4] * tau * tau / 2.0,
-    ]
+/// Index into a point's edf triple (alpha 0, -1, -2) of the term dominating at `tau`
+/// under coefficients `c`; a quantization-dominated tau (none at 1 Hz) takes white FM's.
+fn dominant(c: &[f64; 5], tau: f64) -> usize {
+    edf_index(dominant_alpha(c, tau))
 }
 
-/// Index into the edf triple of the term dominating at `tau` under coefficients `c`.
-fn dominant(c: &[f64; 5], tau: f64) -> usize {
-    let t = model_terms(c, tau);
-    let best = (0..5).max_by(|&a, &b| t[a].total_cmp(&t[b])).unwrap_or(1);
-    match best {
-        2 => 1,
-        3 | 4 => 2,
+fn edf_index(alpha: i32) -> usize {
+    match alpha {
+        -1 => 1,
+        -2 => 2,
         _ => 0,
     }
 }
@@ -197,13 +193,15 @@ fn dev_points(pts: &[Point], alpha_of: impl Fn(&Point) -> usize, level: f64) -> 
         .collect()
 }
 
-/// Two-pass fit of an auto curve (see the module doc).
+/// Two-pass fit of an auto curve (see the module doc), with the edf of the term the model
+/// says dominates ([`fit_noise_model_edf`]).
 fn fit_auto(pts: &[Point], level: f64) -> Option<NoiseFit> {
-    let first = fit_noise(&dev_points(pts, |_| 0, level)).ok()?;
-    let c = first.coeffs;
-    fit_noise(&dev_points(pts, |p| dominant(&c, p.tau), level))
-        .ok()
-        .or(Some(first))
+    fit_noise_model_edf(&dev_points(pts, |_| 0, level), |dp, alpha| {
+        pts.iter()
+            .find(|p| p.m == dp.m)
+            .map(|p| p.edf[edf_index(alpha)])
+    })
+    .ok()
 }
 
 fn terms_of(fit: &NoiseFit) -> TermEstimates {

@@ -131,29 +131,12 @@ pub fn sine_fit(t: &[f64], y: &[f64], f: f64) -> Option<(f64, f64, f64)> {
     solve3(m, b).map(|v| (v[0], v[1], v[2]))
 }
 
-fn solve3(mut m: [[f64; 3]; 3], mut b: [f64; 3]) -> Option<[f64; 3]> {
-    for c in 0..3 {
-        let piv = (c..3).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))?;
-        if m[piv][c].abs() < 1e-300 {
-            return None;
-        }
-        m.swap(c, piv);
-        b.swap(c, piv);
-        let pivot = m[c];
-        for r in c + 1..3 {
-            let f = m[r][c] / pivot[c];
-            for (x, p) in m[r].iter_mut().zip(&pivot).skip(c) {
-                *x -= f * p;
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut x = [0.0; 3];
-    for r in (0..3).rev() {
-        let s: f64 = (r + 1..3).map(|k| m[r][k] * x[k]).sum();
-        x[r] = (b[r] - s) / m[r][r];
-    }
-    Some(x)
+/// `m x = b` by nalgebra's LU with partial pivoting; `None` when singular.
+fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let x = nalgebra::Matrix3::from_fn(|i, j| m[i][j])
+        .lu()
+        .solve(&nalgebra::Vector3::from(b))?;
+    Some([x[0], x[1], x[2]])
 }
 
 /// Root mean square (NaN for an empty slice).

@@ -529,14 +529,9 @@ mod tests {
         // `sum_{j<m} (inc_{k+m+j} - inc_{k+j})` with `inc = tau0 y` (each difference of two
         // close increments is exact), to rounding of the small residual phase.
         let n = 10_007;
-        let mut st = 0x2545_F491_4F6C_DD1Du64;
+        let mut rng = crate::sim::rng::Stream::new(0x2545_F491_4F6C_DD1D, 0);
         let rate: Vec<f64> = (0..n)
-            .map(|_| {
-                st ^= st << 13;
-                st ^= st >> 7;
-                st ^= st << 17;
-                1.0e3 + 1e-6 * ((st >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
-            })
+            .map(|_| 1.0e3 + 1e-6 * (rng.uniform() - 0.5))
             .collect();
         let inc: Vec<f64> = rate.iter().map(|y| 0.01 * y).collect();
         // Chains of 1000 (one group of side-by-side chains, then single ones) and of 100

@@ -159,40 +159,17 @@ fn trend(len: usize, deg: usize, v: &impl Fn(usize) -> f64) -> ([f64; 3], f64, f
     (solve_small(ata, atb, p), half, inv)
 }
 
-/// Gaussian elimination with partial pivoting on a p x p (p <= 3) system.
-// Index loops keep the elimination readable as the textbook algorithm.
-#[allow(clippy::needless_range_loop)]
-fn solve_small(mut a: [[f64; 3]; 3], mut b: [f64; 3], p: usize) -> [f64; 3] {
-    for col in 0..p {
-        let piv = (col..p)
-            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-            .unwrap_or(col);
-        a.swap(col, piv);
-        b.swap(col, piv);
-        if a[col][col] == 0.0 {
-            continue;
-        }
-        for row in col + 1..p {
-            let f = a[row][col] / a[col][col];
-            for k in col..p {
-                a[row][k] -= f * a[col][k];
-            }
-            b[row] -= f * b[col];
-        }
+/// The leading `p x p` (p = 2 or 3) system by nalgebra's LU with partial pivoting; zeros
+/// when singular (a constant series: no trend to remove).
+fn solve_small(a: [[f64; 3]; 3], b: [f64; 3], p: usize) -> [f64; 3] {
+    let x = nalgebra::DMatrix::from_fn(p, p, |i, j| a[i][j])
+        .lu()
+        .solve(&nalgebra::DVector::from_fn(p, |i, _| b[i]));
+    let mut out = [0.0; 3];
+    if let Some(x) = x {
+        out[..p].copy_from_slice(x.as_slice());
     }
-    let mut x = [0.0; 3];
-    for row in (0..p).rev() {
-        let mut s = b[row];
-        for k in row + 1..p {
-            s -= a[row][k] * x[k];
-        }
-        x[row] = if a[row][row] != 0.0 {
-            s / a[row][row]
-        } else {
-            0.0
-        };
-    }
-    x
+    out
 }
 
 /// The identification on the series `v(0..len)` (already averaged or decimated): detrend

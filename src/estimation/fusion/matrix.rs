@@ -18,7 +18,7 @@
 //! | 8 | 487-515 | 4460-4740 | 516-547 |
 //! | 16 | 2550-2620 | 4720-4960 | 4525-4570 |
 
-use nalgebra::{Cholesky, DMatrix, SymmetricEigen};
+use nalgebra::{Cholesky, Complex, DMatrix, DVector, SymmetricEigen};
 
 /// Row-major dense matrix.
 #[derive(Debug, Clone, PartialEq)]
@@ -254,67 +254,17 @@ pub fn lower_inverse_in_place(l: &mut [f64], n: usize) {
     }
 }
 
-/// Minimal complex number for frequency responses.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Cx {
-    pub re: f64,
-    pub im: f64,
-}
-
-impl Cx {
-    pub fn new(re: f64, im: f64) -> Self {
-        Self { re, im }
-    }
-    pub fn abs(self) -> f64 {
-        self.re.hypot(self.im)
-    }
-    fn mul(self, o: Cx) -> Cx {
-        Cx::new(
-            self.re * o.re - self.im * o.im,
-            self.re * o.im + self.im * o.re,
-        )
-    }
-    fn div(self, o: Cx) -> Cx {
-        let d = o.re * o.re + o.im * o.im;
-        Cx::new(
-            (self.re * o.re + self.im * o.im) / d,
-            (self.im * o.re - self.re * o.im) / d,
-        )
-    }
-    fn sub(self, o: Cx) -> Cx {
-        Cx::new(self.re - o.re, self.im - o.im)
-    }
-}
-
-/// Solve the complex `n x n` system `a x = b` (row-major, Gaussian elimination with partial
-/// pivoting); `None` if singular.
-pub fn complex_solve(mut a: Vec<Cx>, mut b: Vec<Cx>, n: usize) -> Option<Vec<Cx>> {
-    for c in 0..n {
-        let piv = (c..n).max_by(|&i, &j| a[i * n + c].abs().total_cmp(&a[j * n + c].abs()))?;
-        if a[piv * n + c].abs() == 0.0 {
-            return None;
-        }
-        for j in 0..n {
-            a.swap(c * n + j, piv * n + j);
-        }
-        b.swap(c, piv);
-        for i in c + 1..n {
-            let f = a[i * n + c].div(a[c * n + c]);
-            for j in c..n {
-                a[i * n + j] = a[i * n + j].sub(f.mul(a[c * n + j]));
-            }
-            b[i] = b[i].sub(f.mul(b[c]));
-        }
-    }
-    let mut x = vec![Cx::default(); n];
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for j in i + 1..n {
-            s = s.sub(a[i * n + j].mul(x[j]));
-        }
-        x[i] = s.div(a[i * n + i]);
-    }
-    Some(x)
+/// Solve the complex `n x n` system `a x = b` (`a` row-major) by nalgebra's LU with
+/// partial pivoting; `None` if singular. The frequency responses use it (construction
+/// time only).
+pub fn complex_solve(
+    a: &[Complex<f64>],
+    b: &[Complex<f64>],
+    n: usize,
+) -> Option<Vec<Complex<f64>>> {
+    let lu = DMatrix::from_row_slice(n, n, a).lu();
+    let x = lu.solve(&DVector::from_column_slice(b))?;
+    Some(x.iter().copied().collect())
 }
 
 #[cfg(test)]
@@ -362,14 +312,17 @@ mod tests {
     fn complex_solve_hand_case() {
         // [[1, i],[0, 2]] x = [1, 2] -> x1 = 1, x0 = 1 - i
         let a = vec![
-            Cx::new(1.0, 0.0),
-            Cx::new(0.0, 1.0),
-            Cx::new(0.0, 0.0),
-            Cx::new(2.0, 0.0),
+            Complex::new(1.0, 0.0),
+            Complex::new(0.0, 1.0),
+            Complex::new(0.0, 0.0),
+            Complex::new(2.0, 0.0),
         ];
-        let b = vec![Cx::new(1.0, 0.0), Cx::new(2.0, 0.0)];
-        let x = complex_solve(a, b, 2).unwrap();
-        assert_eq!(x[1], Cx::new(1.0, 0.0));
-        assert_eq!(x[0], Cx::new(1.0, -1.0));
+        let b = vec![Complex::new(1.0, 0.0), Complex::new(2.0, 0.0)];
+        let x = complex_solve(&a, &b, 2).unwrap();
+        assert_eq!(x[1], Complex::new(1.0, 0.0));
+        assert_eq!(x[0], Complex::new(1.0, -1.0));
+        // Singular: None.
+        let z = vec![Complex::new(1.0, 0.0); 4];
+        assert!(complex_solve(&z, &b, 2).is_none());
     }
 }

@@ -45,7 +45,9 @@ use serde::Serialize;
 
 use super::error::FusionError;
 use super::kalman::check_q_omega;
-use super::matrix::{complex_solve, Cx, Mat};
+use nalgebra::Complex;
+
+use super::matrix::{complex_solve, Mat};
 use super::noise::{ArrayNoise, RateModel};
 use super::olc::{optimal_weights, DEFAULT_TIKHONOV};
 
@@ -190,25 +192,25 @@ fn steady_state(noise: &ArrayNoise, q_omega: f64, dt: f64) -> Result<Steady, Fus
 
 impl Steady {
     /// `H(e^{j theta})` for a true rate common to all gyros.
-    fn response(&self, theta: f64) -> Option<Cx> {
+    fn response(&self, theta: f64) -> Option<Complex<f64>> {
         let n = self.n;
         let (c, si) = (theta.cos(), -theta.sin());
         // X = I - A e^{-j theta}, A = I - K_s
-        let mut x = vec![Cx::default(); n * n];
+        let mut x = vec![Complex::default(); n * n];
         for i in 0..n {
             for j in 0..n {
                 let aij = if i == j { 1.0 } else { 0.0 } - self.k_s[(i, j)];
                 let d = if i == j { 1.0 } else { 0.0 };
-                x[i * n + j] = Cx::new(d - aij * c, -aij * si);
+                x[i * n + j] = Complex::new(d - aij * c, -aij * si);
             }
         }
-        let v = complex_solve(x, vec![Cx::new(1.0, 0.0); n], n)?;
+        let v = complex_solve(&x, &vec![Complex::new(1.0, 0.0); n], n)?;
         let (mut re, mut im) = (0.0, 0.0);
         for (k, vi) in self.k_om.iter().zip(&v) {
             re += k * vi.re;
             im += k * vi.im;
         }
-        Some(Cx::new(re, im))
+        Some(Complex::new(re, im))
     }
 
     /// `T(1) = K_omega K_s^-1` and the DC gain `T(1) 1`.
@@ -225,7 +227,7 @@ impl Steady {
     /// Lowest frequency (Hz) where |H| falls to |H(1)|/sqrt(2); `None` below Nyquist.
     fn bandwidth(&self, dt: f64, dc: f64) -> Option<f64> {
         let target = dc.abs() / std::f64::consts::SQRT_2;
-        first_below(dt, |th| self.response(th).map(|h| h.abs() < target))
+        first_below(dt, |th| self.response(th).map(|h| h.norm() < target))
     }
 
     /// `K_omega X K_omega'`, `X = A X A' + R_d` (Smith doubling).
@@ -515,25 +517,25 @@ fn stacked_steady(
 
 impl StackedSteady {
     /// `H_cc(e^{j theta})`.
-    fn response(&self, theta: f64, c: usize) -> Option<Cx> {
+    fn response(&self, theta: f64, c: usize) -> Option<Complex<f64>> {
         let n = self.n;
         let (co, si) = (theta.cos(), -theta.sin());
-        let mut x = vec![Cx::default(); n * n];
+        let mut x = vec![Complex::default(); n * n];
         for i in 0..n {
             for j in 0..n {
                 let d = if i == j { 1.0 } else { 0.0 };
                 let aij = d - self.k_s[(i, j)];
-                x[i * n + j] = Cx::new(d - aij * co, -aij * si);
+                x[i * n + j] = Complex::new(d - aij * co, -aij * si);
             }
         }
-        let b = (0..n).map(|i| Cx::new(self.m[(i, c)], 0.0)).collect();
-        let v = complex_solve(x, b, n)?;
+        let b: Vec<Complex<f64>> = (0..n).map(|i| Complex::new(self.m[(i, c)], 0.0)).collect();
+        let v = complex_solve(&x, &b, n)?;
         let (mut re, mut im) = (0.0, 0.0);
         for (k, vi) in v.iter().enumerate() {
             re += self.k_om[(c, k)] * vi.re;
             im += self.k_om[(c, k)] * vi.im;
         }
-        Some(Cx::new(re, im))
+        Some(Complex::new(re, im))
     }
 
     /// Per axis: DC gain `K_omega K_s^-1 M` (diagonal) and the -3 dB bandwidth.
@@ -544,7 +546,7 @@ impl StackedSteady {
         let mut bw = [None; 3];
         for c in 0..3 {
             let target = dc[c].abs() / std::f64::consts::SQRT_2;
-            bw[c] = first_below(dt, |th| self.response(th, c).map(|h| h.abs() < target));
+            bw[c] = first_below(dt, |th| self.response(th, c).map(|h| h.norm() < target));
         }
         Ok((dc, bw))
     }
@@ -635,7 +637,7 @@ impl StackedResponse {
                 let h = st
                     .response(theta, c)
                     .ok_or(riccati_err("frequency response singular"))?;
-                if h.abs() < h1[(c, c)].abs() / std::f64::consts::SQRT_2 {
+                if h.norm() < h1[(c, c)].abs() / std::f64::consts::SQRT_2 {
                     return Ok(true);
                 }
             }

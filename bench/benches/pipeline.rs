@@ -20,6 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vgyro::daemon::frame::RxFrame;
+use vgyro::sim::rng::Stream;
 use vgyro_protocol::{encode_sample, Decoder, Frame, Sample, Status, MAX_GYROS};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -35,16 +36,13 @@ fn percentile(sorted: &[u64], q: f64) -> u64 {
 /// A pseudo-random stream of `frames` sample frames with `n` gyros.
 fn vgyro_stream(n: usize, frames: usize) -> Vec<u8> {
     let mut out = Vec::with_capacity(frames * (36 + 6 * n));
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut rng = Stream::new(0x9E37_79B9_7F4A_7C15, 0);
     let mut buf = [0u8; vgyro_protocol::MAX_FRAME_LEN];
     for k in 0..frames {
         let mut gyro = [[0i16; 3]; MAX_GYROS];
         for g in gyro.iter_mut().take(n) {
             for c in g.iter_mut() {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                *c = (x >> 48) as i16;
+                *c = (rng.next_u64() >> 48) as i16;
             }
         }
         let s = Sample {
@@ -472,15 +470,12 @@ fn bench_filter() {
             temp_c: None,
             average: [0.0; 3],
         };
-        let mut x: u64 = 1;
+        let mut rng = Stream::new(1, 0);
         let mut times = Vec::with_capacity(100_000);
         for k in 0..120_000 {
             for g in s.gyro_sensor.iter_mut().take(n) {
                 for c in g.iter_mut() {
-                    x ^= x << 13;
-                    x ^= x >> 7;
-                    x ^= x << 17;
-                    *c = (x >> 40) as f64 * 1e-9;
+                    *c = (rng.next_u64() >> 40) as f64 * 1e-9;
                 }
             }
             s.mag_fresh = k % 2 == 0;
@@ -537,6 +532,88 @@ impl<const NS: usize, const NM: usize> DenseKf<NS, NM> {
     }
 }
 
+/// One aligned-axis step, the hand core (`AxisFilter`) against [`DenseKf`] with the same
+/// model and data, `NM` gyros (`NS = NM + 1` states): every channel valid, then channel 0
+/// invalid throughout. The dense filter skips an invalid channel exactly by zeroing its
+/// row of `H`, its innovation and its noise cross-covariances (its row then carries no
+/// information and gets no gain), at full size.
+fn aligned_axis_vs_dense<const NS: usize, const NM: usize>(
+    draw: &mut impl FnMut() -> f64,
+    dt: f64,
+    q_omega: f64,
+    init: &vgyro::estimation::fusion::FilterInit,
+) {
+    use vgyro::estimation::fusion::{ArrayNoise, AxisFilter, AxisModel, Correlation};
+    const REPS: usize = 200_000;
+    let noise = ArrayNoise::from_datasheet(
+        &[0.3; NM],
+        &[3.0; NM],
+        &Correlation::Uniform(0.3),
+        &Correlation::Uniform(0.3),
+    )
+    .expect("noise");
+    let model = AxisModel::new(&noise, q_omega, dt);
+    let ys: Vec<[f64; NM]> = (0..REPS).map(|_| std::array::from_fn(|_| draw())).collect();
+    for masked in [false, true] {
+        let mut hand = AxisFilter::new(&noise, q_omega, dt, init).expect("axis");
+        let mut h =
+            nalgebra::SMatrix::<f64, NM, NS>::from_iterator(model.h.to_na().iter().copied());
+        let mut r_d =
+            nalgebra::SMatrix::<f64, NM, NM>::from_iterator(model.r_d.to_na().iter().copied());
+        let mut valid = [true; NM];
+        if masked {
+            valid[0] = false;
+            h.row_mut(0).fill(0.0);
+            let keep = r_d[(0, 0)];
+            r_d.row_mut(0).fill(0.0);
+            r_d.column_mut(0).fill(0.0);
+            r_d[(0, 0)] = keep;
+        }
+        let mut dense = DenseKf::<NS, NM> {
+            x: nalgebra::SVector::zeros(),
+            p: nalgebra::SMatrix::from_diagonal(&nalgebra::SVector::<f64, NS>::from_fn(|i, _| {
+                if i < NM {
+                    init.bias_std.powi(2)
+                } else {
+                    init.rate_std.powi(2)
+                }
+            })),
+            h,
+            q_d: nalgebra::SMatrix::from_iterator(model.q_d.to_na().iter().copied()),
+            r_d,
+        };
+        let (t_hand, _) = time_it(5, || {
+            for y in &ys {
+                black_box(hand.step(dt, black_box(y), &valid).expect("step"));
+            }
+            0
+        });
+        let (t_dense, _) = time_it(5, || {
+            for y in &ys {
+                let mut z = nalgebra::SVector::<f64, NM>::from(*black_box(y));
+                if masked {
+                    z[0] = 0.0;
+                }
+                dense.step(&z);
+            }
+            black_box(dense.x[NM]).to_bits()
+        });
+        // Same model, same data: the same estimate (to rounding).
+        assert!(
+            (hand.rate() - dense.x[NM]).abs() < 1e-9,
+            "N = {NM}, masked {masked}: {} vs {}",
+            hand.rate(),
+            dense.x[NM]
+        );
+        println!(
+            "| one aligned-axis step ({NS} states, {NM} channels{}) | N = {NM} | {:.0} | {:.0} | |",
+            if masked { ", channel 0 invalid" } else { "" },
+            t_hand / REPS as f64 * 1e9,
+            t_dense / REPS as f64 * 1e9
+        );
+    }
+}
+
 /// The whitening of one group (`seqkf.rs`): `L^-1` of the `m x m` valid block of `R`.
 fn whiten_hand(r: &[f64], m: usize, buf: &mut [f64]) -> f64 {
     use vgyro::estimation::fusion::matrix::{cholesky_in_place, lower_inverse_in_place};
@@ -581,7 +658,7 @@ fn whiten_na_fixed<const M: usize>(r: &[f64]) -> f64 {
 #[allow(clippy::needless_range_loop)]
 fn bench_nalgebra() {
     use vgyro::estimation::fusion::{
-        ArrayNoise, AxisFilter, AxisModel, Correlation, FilterInit, StackedFilter, VirtualGyro,
+        ArrayNoise, Correlation, FilterInit, StackedFilter, VirtualGyro,
     };
     println!("## hand-written kernels against nalgebra (median of 5 runs, ns per call)");
     println!("| kernel | size | hand | nalgebra padded 16x16 | nalgebra exact size |");
@@ -639,65 +716,13 @@ fn bench_nalgebra() {
     let dt = 0.005;
     let init = FilterInit::default();
     let q_omega = 1.0;
-    let mut x: u64 = 7;
-    let mut draw = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 40) as f64 * 1e-9
-    };
-    // N = 3, one axis: 4 states, 3 channels.
-    {
-        let noise = ArrayNoise::from_datasheet(
-            &[0.3; 3],
-            &[3.0; 3],
-            &Correlation::Uniform(0.3),
-            &Correlation::Uniform(0.3),
-        )
-        .expect("noise");
-        let mut hand = AxisFilter::new(&noise, q_omega, dt, &init).expect("axis");
-        let model = AxisModel::new(&noise, q_omega, dt);
-        let na = |m: &vgyro::estimation::fusion::matrix::Mat| m.to_na();
-        let mut dense = DenseKf::<4, 3> {
-            x: nalgebra::SVector::zeros(),
-            p: nalgebra::SMatrix::from_diagonal(&nalgebra::SVector::<f64, 4>::from_fn(|i, _| {
-                if i < 3 {
-                    init.bias_std.powi(2)
-                } else {
-                    init.rate_std.powi(2)
-                }
-            })),
-            h: nalgebra::SMatrix::from_iterator(na(&model.h).iter().copied()),
-            q_d: nalgebra::SMatrix::from_iterator(na(&model.q_d).iter().copied()),
-            r_d: nalgebra::SMatrix::from_iterator(na(&model.r_d).iter().copied()),
-        };
-        let ys: Vec<[f64; 3]> = (0..REPS).map(|_| [draw(), draw(), draw()]).collect();
-        let valid = [true; 3];
-        let (t_hand, _) = time_it(5, || {
-            for y in &ys {
-                black_box(hand.step(dt, black_box(y), &valid).expect("step"));
-            }
-            0
-        });
-        let (t_dense, _) = time_it(5, || {
-            for y in &ys {
-                dense.step(&nalgebra::SVector::<f64, 3>::from(*black_box(y)));
-            }
-            black_box(dense.x[3]).to_bits()
-        });
-        // Same model, same data: the same estimate (to rounding).
-        assert!(
-            (hand.rate() - dense.x[3]).abs() < 1e-9,
-            "{} vs {}",
-            hand.rate(),
-            dense.x[3]
-        );
-        println!(
-            "| one aligned-axis step (4 states, 3 channels) | N = 3 | {:.0} | {:.0} | |",
-            t_hand / REPS as f64 * 1e9,
-            t_dense / REPS as f64 * 1e9
-        );
-    }
+    let mut rng = Stream::new(7, 0);
+    let mut draw = move || (rng.next_u64() >> 40) as f64 * 1e-9;
+    // One aligned axis (N + 1 states, N channels), every channel valid and with channel 0
+    // invalid throughout.
+    aligned_axis_vs_dense::<4, 3>(&mut draw, dt, q_omega, &init);
+    aligned_axis_vs_dense::<9, 8>(&mut draw, dt, q_omega, &init);
+    aligned_axis_vs_dense::<17, 16>(&mut draw, dt, q_omega, &init);
     // N = 16 stacked, general mounting: 51 states, 48 channels.
     {
         const N: usize = 16;

@@ -42,19 +42,26 @@
 //! channels are known only at run time, and the sequential whitened updates touch only the
 //! `nnz` non-zero entries of each row. Beside a dense Kalman filter on nalgebra's
 //! fixed-size types with the same model (`P += Q_d`, `S = H P H' + R_d`, `Cholesky`,
-//! Joseph form; `bench/benches/pipeline.rs`, `DenseKf`), all channels valid (`cargo bench
-//! -p vgyro-bench -- nalgebra`, release build, branch h/math on 9bd4a4a, 2026-12-18, 2-core
-//! VM under load ~5 from other builds, median of 5 runs, three runs' range):
+//! Joseph form; `bench/benches/pipeline.rs`, `DenseKf`, one const-generic filter per size;
+//! an invalid channel is masked there by zeroing its row of H, its innovation and its
+//! cross-covariances in R, so the dense filter does the full-size work), `cargo bench -p
+//! vgyro-bench --bench pipeline -- nalgebra`, release build of 4c083c0 plus this change,
+//! 2026-12-24, 2-core AMD EPYC VM under load ~4.5 from another build, median of 5 runs per
+//! figure, the range over three runs, ns per step:
 //!
 //! | step | this core | nalgebra dense, fixed size |
 //! | --- | --- | --- |
-//! | one aligned axis, N = 3 (4 states, 3 channels, Joseph) | 391-411 ns | 344-364 ns |
-//! | stacked, N = 16 (51 states, 48 channels, symmetric) | 36.4-36.7 us | 353-369 us |
+//! | one aligned axis, N = 3 (4 states, 3 channels) | 149-157 | 155-173 |
+//! | ... channel 0 invalid | 101-103 | 156-164 |
+//! | one aligned axis, N = 8 (9 states, 8 channels) | 881-942 | 1071-1106 |
+//! | ... channel 0 invalid | 782-917 | 1097-1110 |
+//! | one aligned axis, N = 16 (17 states, 16 channels) | 4658-4817 | 7886-8280 |
+//! | ... channel 0 invalid | 4369-4428 | 8199-8618 |
+//! | stacked, N = 16 (51 states, 48 channels, symmetric) | 12.4-13.3 us | 158-175 us |
 //!
-//! The stacked core is 10x faster than nalgebra. For one aligned axis at N = 3 the dense
-//! fixed-size filter is ~12 % faster with every channel valid, but it is compiled for one N
-//! and has no masked (reduced-row) update; moving the aligned filter onto it would take a
-//! const-generic filter per N with masked updates, not written: it keeps this core.
+//! This core is as fast as nalgebra's or faster at every size, 1.5x with a channel masked
+//! at N = 3, 1.7-1.9x at N = 16 and 12x stacked, and it is one kernel for every N and
+//! every mask where nalgebra's would be one compiled filter per N: it stays.
 
 use super::error::{FusionError, StepError};
 use super::matrix::{cholesky_in_place, lower_inverse_in_place};

@@ -34,7 +34,7 @@ use super::AllanError;
 pub const KAPPA_MAX: f64 = 2.5e-10;
 
 /// Term indices per task of the blocked overlapping sums.
-const CHUNK: usize = 8 * BLOCK;
+pub(crate) const CHUNK: usize = 8 * BLOCK;
 
 /// Input data: rate ("frequency") samples or angle ("phase") points, both at period tau0.
 #[derive(Debug, Clone, Copy)]
@@ -64,7 +64,7 @@ pub enum Statistic {
 
 impl Statistic {
     /// Number of angle points one term spans minus one, in units of m (2 or 3).
-    fn span(self) -> usize {
+    pub fn span(self) -> usize {
         match self {
             Statistic::Adev | Statistic::Oadev => 2,
             _ => 3,
@@ -332,24 +332,9 @@ pub fn compute_threads(
             need: stat.span() + 1,
         });
     }
-    let natural_max = (n - 1) / stat.span();
-    let max_m = cfg.max_m.map_or(natural_max, |v| v.min(natural_max));
-    let min_terms = cfg.min_terms.max(1);
-    let ms: Vec<usize> = cfg
-        .grid
-        .cluster_sizes(tau0, max_m)?
-        .into_iter()
-        .filter(|&m| stat.n_terms(n, m) >= min_terms)
-        .collect();
-    let given: Vec<Option<i32>> = ms
-        .iter()
-        .map(|&m| match &cfg.noise {
-            NoiseChoice::Fixed(a) => Some(*a),
-            NoiseChoice::PerM(list) => list.iter().find(|(mm, _)| *mm == m).map(|&(_, a)| a),
-            NoiseChoice::Auto => None,
-        })
-        .collect();
-    let (alpha_lo, dmax) = if stat.d() == 3 { (-4, 3) } else { (-2, 2) };
+    let ms = run_cluster_sizes(cfg, tau0, n)?;
+    let given = given_alphas(cfg, &ms);
+    let dmax = id_dmax(stat);
 
     // Tasks, the costliest first: noise ID at small m (a few passes over N / m points),
     // then the deviation sums, then the remaining (short) noise IDs.
@@ -400,6 +385,74 @@ pub fn compute_threads(
         }
     }
 
+    assemble(
+        stat,
+        &ms,
+        &sums,
+        &ids,
+        &given,
+        n,
+        tau0,
+        cfg.confidence,
+        threads,
+    )
+}
+
+/// Cluster sizes of a run of `cfg` over `n` angle points: the grid cut at the configured
+/// and at the natural largest m, without the points that have fewer than `min_terms` terms.
+pub(crate) fn run_cluster_sizes(
+    cfg: &AllanConfig,
+    tau0: f64,
+    n: usize,
+) -> Result<Vec<usize>, AllanError> {
+    let stat = cfg.statistic;
+    let natural_max = (n - 1) / stat.span();
+    let max_m = cfg.max_m.map_or(natural_max, |v| v.min(natural_max));
+    let min_terms = cfg.min_terms.max(1);
+    Ok(cfg
+        .grid
+        .cluster_sizes(tau0, max_m)?
+        .into_iter()
+        .filter(|&m| stat.n_terms(n, m) >= min_terms)
+        .collect())
+}
+
+/// The noise exponent `cfg` gives at each cluster size (`None`: identify it).
+pub(crate) fn given_alphas(cfg: &AllanConfig, ms: &[usize]) -> Vec<Option<i32>> {
+    ms.iter()
+        .map(|&m| match &cfg.noise {
+            NoiseChoice::Fixed(a) => Some(*a),
+            NoiseChoice::PerM(list) => list.iter().find(|(mm, _)| *mm == m).map(|&(_, a)| a),
+            NoiseChoice::Auto => None,
+        })
+        .collect()
+}
+
+/// Largest number of differences of the noise identification for `stat`.
+pub(crate) fn id_dmax(stat: Statistic) -> u32 {
+    if stat.d() == 3 {
+        3
+    } else {
+        2
+    }
+}
+
+/// The curve from the sums of squared differences at cluster sizes `ms` over `n` angle
+/// points, with the identified (`ids`) or given alphas and their confidence bounds: the
+/// one definition of alpha, EDF and bounds for the batch and the streaming engine.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn assemble(
+    stat: Statistic,
+    ms: &[usize],
+    sums: &[f64],
+    ids: &[Option<NoiseId>],
+    given: &[Option<i32>],
+    n: usize,
+    tau0: f64,
+    confidence: f64,
+    threads: usize,
+) -> Result<Vec<DevPoint>, AllanError> {
+    let alpha_lo = if stat.d() == 3 { -4 } else { -2 };
     // Alphas in tau order (an unidentified tau carries the previous one forward), then
     // the bounds of every tau as independent tasks (the chi-square quantiles at large
     // EDF are the costly part).
@@ -430,7 +483,7 @@ pub fn compute_threads(
     }
     let bounds = run_tasks(&points, threads, |pt| -> Result<_, AllanError> {
         let edf = edf_for(stat, pt.alpha, pt.m, n)?;
-        let (lo, hi) = confidence_bounds(pt.deviation, edf, cfg.confidence)?;
+        let (lo, hi) = confidence_bounds(pt.deviation, edf, confidence)?;
         Ok((edf, lo, hi))
     });
     for (pt, b) in points.iter_mut().zip(bounds) {

@@ -147,7 +147,23 @@ fn overlapping_sums_impl(
     span: usize,
     range: std::ops::Range<usize>,
 ) -> Vec<f64> {
-    let n = x.len();
+    blockwise(x.len(), ms, span, range, |m, k0, k1| {
+        block_sum(x, m, span, k0, k1)
+    })
+}
+
+/// The blocked order of the overlapping sums over `n` points: block by block of [`BLOCK`]
+/// term indices, every `m` of `ms` in each, `block(m, k0, k1)` adding the terms
+/// `k0..k1` (cut at each m's last term); one definition for the batch and the
+/// streaming kernels.
+#[inline(always)]
+fn blockwise(
+    n: usize,
+    ms: &[usize],
+    span: usize,
+    range: std::ops::Range<usize>,
+    block: impl Fn(usize, usize, usize) -> f64,
+) -> Vec<f64> {
     let mut out = vec![0.0; ms.len()];
     let mut k0 = range.start;
     while k0 < range.end {
@@ -155,12 +171,118 @@ fn overlapping_sums_impl(
         for (o, &m) in out.iter_mut().zip(ms) {
             let terms = n.saturating_sub(span * m);
             if k0 < terms {
-                *o += block_sum(x, m, span, k0, k1.min(terms));
+                *o += block(m, k0, k1.min(terms));
             }
         }
         k0 = k1;
     }
     out
+}
+
+/// [`block_sum`] over a compensated angle kept as two arrays, `hi + lo` (see
+/// [`overlapping_sums_dd`]): each difference is `(hi_b - hi_a) + (lo_b - lo_a)`.
+#[inline(always)]
+fn block_sum_dd(hi: &[f64], lo: &[f64], m: usize, span: usize, k0: usize, k1: usize) -> f64 {
+    let mut acc = [0.0f64; LANES];
+    let mut tail = 0.0;
+    let len = k1 - k0;
+    let at = |j: usize| k0 + j * m..k0 + j * m + len;
+    let (ha, hb, hc) = (&hi[at(0)], &hi[at(1)], &hi[at(2)]);
+    let (la, lb, lc) = (&lo[at(0)], &lo[at(1)], &lo[at(2)]);
+    let full = len - len % LANES;
+    let ahead = hc.as_ptr().wrapping_add(PREFETCH);
+    let ahead_lo = lc.as_ptr().wrapping_add(PREFETCH);
+    if span == 2 {
+        let mut j = 0;
+        while j < full {
+            prefetch(ahead.wrapping_add(j));
+            prefetch(ahead.wrapping_add(j + 8));
+            prefetch(ahead_lo.wrapping_add(j));
+            prefetch(ahead_lo.wrapping_add(j + 8));
+            let (a, b, c) = (&ha[j..j + LANES], &hb[j..j + LANES], &hc[j..j + LANES]);
+            let (p, q, r) = (&la[j..j + LANES], &lb[j..j + LANES], &lc[j..j + LANES]);
+            for l in 0..LANES {
+                let d = ((c[l] - b[l]) - (b[l] - a[l])) + ((r[l] - q[l]) - (q[l] - p[l]));
+                acc[l] += d * d;
+            }
+            j += LANES;
+        }
+        for j in full..len {
+            let d = ((hc[j] - hb[j]) - (hb[j] - ha[j])) + ((lc[j] - lb[j]) - (lb[j] - la[j]));
+            tail += d * d;
+        }
+    } else {
+        let (he, le) = (&hi[at(3)], &lo[at(3)]);
+        let d3 = |j: usize| {
+            let (h1, h2, h3) = (hb[j] - ha[j], hc[j] - hb[j], he[j] - hc[j]);
+            let (l1, l2, l3) = (lb[j] - la[j], lc[j] - lb[j], le[j] - lc[j]);
+            ((h3 - h2) - (h2 - h1)) + ((l3 - l2) - (l2 - l1))
+        };
+        let mut j = 0;
+        while j < full {
+            for (l, a) in acc.iter_mut().enumerate() {
+                let d = d3(j + l);
+                *a += d * d;
+            }
+            j += LANES;
+        }
+        for j in full..len {
+            let d = d3(j);
+            tail += d * d;
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// [`overlapping_sums`] over the compensated angle `hi[k] + lo[k]` (two arrays of one
+/// length), for the streaming engine (`super::stream`): the same blocks, cutoff and
+/// order of additions, each squared difference formed as the difference of the `hi` parts
+/// plus the difference of the `lo` parts. The `hi` differences are exact where two points
+/// are within a factor of two of each other (Sterbenz) and otherwise carry one rounding of
+/// the (small) difference itself, not of the angle, so a long biased run keeps its
+/// precision without removing the mean first.
+pub(crate) fn overlapping_sums_dd(
+    hi: &[f64],
+    lo: &[f64],
+    ms: &[usize],
+    span: usize,
+    range: std::ops::Range<usize>,
+) -> Vec<f64> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[allow(unsafe_code)]
+        // SAFETY: the CPU reports AVX2, the only feature `overlapping_sums_dd_avx2` enables.
+        return unsafe { overlapping_sums_dd_avx2(hi, lo, ms, span, range) };
+    }
+    overlapping_sums_dd_impl(hi, lo, ms, span, range)
+}
+
+/// [`overlapping_sums_dd_impl`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn overlapping_sums_dd_avx2(
+    hi: &[f64],
+    lo: &[f64],
+    ms: &[usize],
+    span: usize,
+    range: std::ops::Range<usize>,
+) -> Vec<f64> {
+    overlapping_sums_dd_impl(hi, lo, ms, span, range)
+}
+
+/// The portable body of [`overlapping_sums_dd`].
+#[inline(always)]
+fn overlapping_sums_dd_impl(
+    hi: &[f64],
+    lo: &[f64],
+    ms: &[usize],
+    span: usize,
+    range: std::ops::Range<usize>,
+) -> Vec<f64> {
+    let n = hi.len().min(lo.len());
+    blockwise(n, ms, span, range, |m, k0, k1| {
+        block_sum_dd(hi, lo, m, span, k0, k1)
+    })
 }
 
 /// Non-overlapping sum (stride `m`) of squared span-`span` differences, compensated.

@@ -20,6 +20,8 @@
 //!   results do not depend on the thread count).
 //! - [`confidence`]: chi-square quantiles and equivalent degrees of freedom (Greenhall).
 //! - [`noise_id`]: lag-1 autocorrelation noise identification (Riley & Greenhall).
+//! - [`stream`]: [`StreamingDeviation`], the batch curves (OADEV/OHDEV) of a run of any
+//!   length fed in blocks, in memory bounded by the largest tau.
 //! - [`streaming`]: [`StreamingAllan`], OADEV/OHDEV one sample at a time.
 //! - [`covariance`]: [`StreamingCovariance`], Allan covariance of every channel pair.
 //! - [`fit`]: weighted non-negative least-squares noise fit and IEEE 952 read-offs.
@@ -33,6 +35,7 @@ mod kernels;
 pub mod noise_id;
 mod parallel;
 pub mod readoff;
+pub mod stream;
 pub mod streaming;
 pub mod taus;
 
@@ -44,6 +47,7 @@ pub use deviation::{
 pub use fit::{fit_noise, Estimate, NoiseFit, NoiseParams};
 pub use noise_id::{autocorr_noise_id, NoiseId};
 pub use readoff::{ieee952_readoff, Readoff};
+pub use stream::StreamingDeviation;
 pub use streaming::StreamingAllan;
 pub use taus::{stable32_max_m, TauGrid};
 

@@ -16,7 +16,7 @@ alternately and the fastest run of each is reported (a shared machine is noisy).
 
 Usage (from the repository root, after `cargo build --release`):
     python3 bench/allantools_compare.py [--n 10000000] [--bin target/release/vgyro] [--text]
-        [--repeat 3] [--threads 0]
+        [--repeat 3] [--threads 0] [--stream]
 Needs: pip install numpy allantools
 """
 
@@ -107,6 +107,8 @@ def main():
     ap.add_argument("--text", action="store_true", help="also time vgyro on a text file")
     ap.add_argument("--repeat", type=int, default=3, help="runs per tool (fastest kept)")
     ap.add_argument("--threads", type=int, default=0, help="vgyro --threads (0: all cores)")
+    ap.add_argument("--stream", action="store_true",
+                    help="also time vgyro allan --stream (bounded memory) on the same file")
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory(prefix="vgyro-bench-") as d:
@@ -123,10 +125,14 @@ def main():
                    str(RATE_HZ), "--json", "--taus", "octave", "--timing",
                    "--threads", str(args.threads)]
         at_argv = [sys.executable, "-c", ALLANTOOLS_CHILD, raw, str(RATE_HZ), at_res]
-        vg_runs, at_runs = [], []
+        st_out = os.path.join(d, "vgyro_stream.json")
+        vg_runs, at_runs, st_runs = [], [], []
         for _ in range(max(1, args.repeat)):
             wall, rss, err = run_child(vg_argv, vg_out)
             vg_runs.append((wall, rss, vgyro_timing(err)))
+            if args.stream:
+                wall, rss, err = run_child(vg_argv + ["--stream"], st_out)
+                st_runs.append((wall, rss, vgyro_timing(err)))
             wall, rss, _ = run_child(at_argv, os.path.join(d, "at.stdout"))
             with open(at_res) as f:
                 at = json.load(f)
@@ -143,6 +149,15 @@ def main():
         rows.append(("vgyro allan (f64le)", vg_wall, vg_comp, vg_rss,
                      f"load {vg_load:.3f} s, --threads {args.threads}"))
         rows.append(("AllanTools oadev", at_wall, at_comp, at_rss, f"load {at_load:.3f} s"))
+        if args.stream:
+            with open(st_out) as f:
+                st = json.load(f)
+            st_wall, st_rss, st_comp, st_load = best(st_runs)
+            rows.append(("vgyro allan --stream", st_wall, st_comp, st_rss,
+                         f"load {st_load:.3f} s, max rel diff vs in memory "
+                         f"{max_rel_diff(st, vg)[0]:.1e}, {len(st['taus_s'])} taus; "
+                         f"vs AllanTools wall {at_wall / st_wall:.1f}x, "
+                         f"compute {at_comp / st_comp:.1f}x"))
 
         if args.text:
             out = os.path.join(d, "vgyro_text.json")

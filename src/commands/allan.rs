@@ -12,6 +12,7 @@ mod output;
 #[cfg(feature = "plots")]
 mod plot;
 mod report;
+mod streamed;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -126,6 +127,22 @@ pub struct Args {
     /// Print the time spent loading, computing, fitting and writing to stderr.
     #[arg(long)]
     pub timing: bool,
+    /// Stream the input: read it once in blocks, in memory bounded by the largest tau
+    /// instead of the length (OADEV and OHDEV only). Automatic above 1 GiB of input.
+    /// State per channel: about 24 s m bytes (rate input; 12 s m for angle input; s = 2
+    /// for OADEV, 3 for OHDEV, m = max tau / sample period) plus 2 MiB per tau (noise
+    /// identification), plus 32 m bytes per channel with --report and several gyros.
+    #[arg(long, conflicts_with = "no_stream")]
+    pub stream: bool,
+    /// Read the whole input into memory even above 1 GiB.
+    #[arg(long)]
+    pub no_stream: bool,
+    /// Largest tau of every curve and of the fit, s. Default: every tau the data have
+    /// (in memory); streamed, every tau up to 2^21 sample periods that the run's length
+    /// lets the channels' state keep under 160 MiB (a warning says when taus are dropped;
+    /// one rate channel keeps all of them: 144 MiB).
+    #[arg(long)]
+    pub max_tau: Option<f64>,
 }
 
 fn grid(taus: &str) -> anyhow::Result<TauGrid> {
@@ -157,6 +174,135 @@ fn resolve_threads(threads: usize) -> usize {
     }
 }
 
+fn column_spec(args: &Args) -> anyhow::Result<ColumnSpec> {
+    let rate_hz = args.rate.context("--input needs --rate HZ")?;
+    Ok(ColumnSpec {
+        columns: args.column.clone(),
+        rate_hz,
+        skip_rows: args.skip_rows,
+        scale: args.scale,
+        gz: args.gz,
+        strict: args.strict,
+        f64le: args.input_format == InputFormat::F64le,
+        f64_columns: args.f64_columns,
+        threads: resolve_threads(args.threads),
+    })
+}
+
+/// Whether to stream: `--stream`, or more than [`streamed::AUTO_BYTES`] of input files
+/// without `--no-stream`.
+fn streaming(args: &Args) -> bool {
+    if args.stream || args.no_stream {
+        return args.stream;
+    }
+    let files = args.dump.iter().chain(&args.input);
+    let bytes: u64 = files
+        .filter_map(|p| std::fs::metadata(p).ok())
+        .map(|m| m.len())
+        .sum();
+    if bytes > streamed::AUTO_BYTES {
+        tracing::info!(
+            "{} MiB of input: streaming (--no-stream reads it all into memory)",
+            bytes >> 20
+        );
+        return true;
+    }
+    false
+}
+
+/// Streams every input (a dump, or each --input file in turn) through the engines:
+/// the channels' layout (no data), their results, the correlations and the sources.
+fn load_streamed(
+    args: &Args,
+    settings: &streamed::Settings,
+) -> anyhow::Result<(
+    Channels,
+    Vec<analysis::ChannelResult>,
+    Option<analysis::Correlations>,
+    String,
+)> {
+    let mut inputs: Vec<(PathBuf, bool)> = Vec::new();
+    match (&args.dump, args.input.is_empty()) {
+        (Some(_), false) => anyhow::bail!("give a dump or --input, not both"),
+        (None, true) => {
+            anyhow::bail!("nothing to analyse: give a dump (with --config) or --input FILE")
+        }
+        (Some(dump), true) => inputs.push((dump.clone(), true)),
+        (None, false) => inputs.extend(args.input.iter().map(|p| (p.clone(), false))),
+    }
+    let mut settings = settings.clone();
+    if settings.correlations && inputs.len() > 1 {
+        tracing::warn!(
+            "streamed, correlations are computed between the gyros of one input only; \
+             several --input files get none (--no-stream computes them)"
+        );
+        settings.correlations = false;
+    }
+    let spec = if args.input.is_empty() {
+        None
+    } else {
+        Some(column_spec(args)?)
+    };
+    let mut all: Option<Channels> = None;
+    let mut results = Vec::new();
+    let mut corr = None;
+    for (path, is_dump) in &inputs {
+        let mut engines: Option<streamed::Engines> = None;
+        let mut flush = |ch: &Channels| -> Result<(), String> {
+            if engines.is_none() {
+                engines = Some(streamed::Engines::new(ch, &settings)?);
+            }
+            match engines.as_mut() {
+                Some(e) => e.push(ch),
+                None => Ok(()),
+            }
+        };
+        let ch = if *is_dump {
+            let cfg = args
+                .config
+                .as_ref()
+                .context("a dump needs --config (the board's gyro count and scale)")?;
+            input::read_dump_to(path, cfg, Some(&mut flush as input::Flush<'_>))?
+        } else {
+            let base = all
+                .as_ref()
+                .map_or(0, |c| c.gyro.iter().max().map_or(0, |g| g + 1));
+            let spec = spec.as_ref().context("--input needs --rate HZ")?;
+            input::read_columns_to(path, spec, base, Some(&mut flush as input::Flush<'_>))?
+        };
+        let e = engines.context("no rows were read")?;
+        let (r, c) = e
+            .finish(&ch, &settings)
+            .with_context(|| path.display().to_string())?;
+        results.extend(r);
+        corr = corr.or(c);
+        append(&mut all, ch);
+    }
+    let names: Vec<String> = inputs.iter().map(|p| p.0.display().to_string()).collect();
+    let ch = all.context("no input")?;
+    Ok((ch, results, corr, names.join(", ")))
+}
+
+/// The channels of one more input file after those of the files before.
+fn append(all: &mut Option<Channels>, c: Channels) {
+    match all {
+        None => *all = Some(c),
+        Some(a) => {
+            a.names.extend(c.names);
+            a.gyro.extend(c.gyro);
+            a.axis.extend(c.axis);
+            a.data.extend(c.data);
+        }
+    }
+}
+
+/// This process's peak resident memory so far (`VmHWM`, Linux), KiB.
+fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 fn load(args: &Args) -> anyhow::Result<(Channels, String)> {
     match (&args.dump, args.input.is_empty()) {
         (Some(_), false) => anyhow::bail!("give a dump or --input, not both"),
@@ -171,33 +317,13 @@ fn load(args: &Args) -> anyhow::Result<(Channels, String)> {
             Ok((input::read_dump(dump, cfg)?, dump.display().to_string()))
         }
         (None, false) => {
-            let rate_hz = args.rate.context("--input needs --rate HZ")?;
-            let spec = ColumnSpec {
-                columns: args.column.clone(),
-                rate_hz,
-                skip_rows: args.skip_rows,
-                scale: args.scale,
-                gz: args.gz,
-                strict: args.strict,
-                f64le: args.input_format == InputFormat::F64le,
-                f64_columns: args.f64_columns,
-                threads: resolve_threads(args.threads),
-            };
+            let spec = column_spec(args)?;
             let mut all: Option<Channels> = None;
             for path in &args.input {
                 let base = all
                     .as_ref()
                     .map_or(0, |c| c.gyro.iter().max().map_or(0, |g| g + 1));
-                let c = input::read_columns(path, &spec, base)?;
-                match &mut all {
-                    None => all = Some(c),
-                    Some(a) => {
-                        a.names.extend(c.names);
-                        a.gyro.extend(c.gyro);
-                        a.axis.extend(c.axis);
-                        a.data.extend(c.data);
-                    }
-                }
+                append(&mut all, input::read_columns(path, &spec, base)?);
             }
             let names: Vec<String> = args.input.iter().map(|p| p.display().to_string()).collect();
             let ch = all.context("no input files")?;
@@ -221,19 +347,62 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         grid: grid(&args.taus)?,
         ..AllanConfig::oadev_octave()
     };
+    let cfg = AllanConfig {
+        max_m: match args.max_tau {
+            Some(t) if !(t.is_finite() && t > 0.0) => {
+                anyhow::bail!("--max-tau {t} must be a positive number of seconds")
+            }
+            _ => None,
+        },
+        ..cfg
+    };
     let threads = resolve_threads(args.threads);
     let t_start = Instant::now();
-    let (ch, sources) = load(&args)?;
-    let load_time = t_start.elapsed();
-    let mut results = Vec::with_capacity(ch.data.len());
-    for (name, y) in ch.names.iter().zip(&ch.data) {
-        let r = analysis::analyse_channel(name, y, ch.tau0, args.data_type, &cfg, threads)
-            .with_context(|| format!("{sources}: channel {name}"))?;
-        if let Some(e) = &r.fit_error {
-            tracing::warn!("{name}: noise fit failed: {e}");
+    let stream = streaming(&args);
+    let (ch, sources, results, stream_corr, load_time) = if stream {
+        let settings = streamed::Settings {
+            cfg: cfg.clone(),
+            data_type: args.data_type,
+            threads,
+            max_tau: args.max_tau,
+            correlations: args.report.is_some(),
+        };
+        let (ch, results, corr, sources) = load_streamed(&args, &settings)?;
+        for r in &results {
+            if let Some(e) = &r.fit_error {
+                tracing::warn!("{}: noise fit failed: {e}", r.name);
+            }
         }
-        results.push(r);
-    }
+        let engine: Duration = results.iter().map(|r| r.compute_time).sum();
+        let load_time = t_start.elapsed().saturating_sub(engine);
+        (ch, sources, results, Some(corr), load_time)
+    } else {
+        let (ch, sources) = load(&args)?;
+        let load_time = t_start.elapsed();
+        let cfg = AllanConfig {
+            max_m: args
+                .max_tau
+                .map(|t| ((t / ch.tau0 * (1.0 + 1e-12)).floor() as usize).max(1)),
+            ..cfg.clone()
+        };
+        let mut results = Vec::with_capacity(ch.data.len());
+        for (name, y) in ch.names.iter().zip(&ch.data) {
+            let r = analysis::analyse_channel(
+                name,
+                analysis::ChannelInput::Samples(y),
+                ch.tau0,
+                args.data_type,
+                &cfg,
+                threads,
+            )
+            .with_context(|| format!("{sources}: channel {name}"))?;
+            if let Some(e) = &r.fit_error {
+                tracing::warn!("{name}: noise fit failed: {e}");
+            }
+            results.push(r);
+        }
+        (ch, sources, results, None, load_time)
+    };
     let t_out = Instant::now();
     if args.json {
         let doc = output::document(&results, ch.tau0, &stat_name);
@@ -247,12 +416,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let samples: usize = results.iter().map(|r| r.samples).sum();
         eprintln!(
             "timing: load {:.3} s, compute {:.3} s, fit {:.3} s, output {:.3} s \
-             ({samples} samples, {} channel(s), {threads} thread(s))",
+             ({samples} samples, {} channel(s), {threads} thread(s){}{})",
             load_time.as_secs_f64(),
             compute.as_secs_f64(),
             fit.as_secs_f64(),
             t_out.elapsed().as_secs_f64(),
-            results.len()
+            results.len(),
+            if stream { ", streamed" } else { "" },
+            peak_rss_kib().map_or(String::new(), |k| format!(
+                ", peak RSS {:.1} MiB",
+                k as f64 / 1024.0
+            ))
         );
     }
     #[cfg(feature = "plots")]
@@ -269,7 +443,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tracing::info!("plot written to {}", path.display());
     }
     if let Some(path) = &args.report {
-        let corr = analysis::correlations(&ch, args.data_type).context("correlations")?;
+        let corr = match stream_corr {
+            Some(c) => c,
+            None => analysis::correlations(&ch, args.data_type).context("correlations")?,
+        };
         let text = report::report_toml(&sources, &ch, &results, corr.as_ref())
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         std::fs::write(path, text)

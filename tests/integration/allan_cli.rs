@@ -19,7 +19,7 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn run(args: &[&str]) -> Output {
+pub(super) fn run(args: &[&str]) -> Output {
     Command::new(BIN)
         .arg("allan")
         .args(args)
@@ -27,7 +27,7 @@ fn run(args: &[&str]) -> Output {
         .unwrap_or_else(|e| panic!("cannot run {BIN}: {e}"))
 }
 
-fn ok_json(args: &[&str]) -> Value {
+pub(super) fn ok_json(args: &[&str]) -> Value {
     let out = run(args);
     assert!(
         out.status.success(),
@@ -290,9 +290,9 @@ fn plots_are_written_as_png_and_svg() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn simulated_dump_recovers_demo_model_and_report_loads() {
-    let dir = tmp("dump");
+/// A 200 s dump of the simulated demo board (config/demo.toml) in `dir`: its path and
+/// the config's.
+pub(super) fn demo_dump(dir: &Path) -> (PathBuf, PathBuf) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let demo = root.join("config/demo.toml");
     let dump = dir.join("sim.bin");
@@ -308,6 +308,13 @@ fn simulated_dump_recovers_demo_model_and_report_loads() {
         "{}",
         String::from_utf8_lossy(&sim.stderr)
     );
+    (dump, demo)
+}
+
+#[test]
+fn simulated_dump_recovers_demo_model_and_report_loads() {
+    let dir = tmp("dump");
+    let (dump, demo) = demo_dump(&dir);
     let report = dir.join("noise.toml");
     let v = ok_json(&[
         dump.to_str().unwrap_or_default(),

@@ -17,6 +17,7 @@ mod fuzz_checks;
 
 mod allan_cli;
 mod allan_engine;
+mod allan_stream;
 mod ansfl;
 mod attitude_eval;
 mod attitude_filter;

@@ -52,31 +52,68 @@ pub struct ChannelResult {
     pub fit_time: Duration,
 }
 
-/// Deviation curve, fit and read-off of one channel; the engine runs on up to `threads`
-/// threads (same numbers for any count).
+/// What a channel's curves come from.
+pub enum ChannelInput<'a> {
+    /// The whole series, for the batch engine.
+    Samples(&'a [f64]),
+    /// Curves the streaming engine computed (`samples`: input values; `compute_time`:
+    /// its time).
+    Streamed {
+        points: Vec<DevPoint>,
+        fit_points: Vec<DevPoint>,
+        samples: usize,
+        compute_time: Duration,
+    },
+}
+
+/// The OADEV octave configuration of the fit, cut where `cfg` is cut (`--max-tau`).
+pub fn fit_config(cfg: &AllanConfig) -> AllanConfig {
+    AllanConfig {
+        max_m: cfg.max_m,
+        ..AllanConfig::oadev_octave()
+    }
+}
+
+/// Whether the requested curve is the fit's curve (then it is computed once).
+pub fn same_as_fit(cfg: &AllanConfig) -> bool {
+    let fit_cfg = fit_config(cfg);
+    cfg.statistic == fit_cfg.statistic
+        && cfg.grid == fit_cfg.grid
+        && cfg.max_m == fit_cfg.max_m
+        && cfg.min_terms == fit_cfg.min_terms
+}
+
+/// Deviation curve, fit and read-off of one channel; the batch engine runs on up to
+/// `threads` threads (same numbers for any count).
 pub fn analyse_channel(
     name: &str,
-    y: &[f64],
+    input: ChannelInput<'_>,
     tau0: f64,
     data_type: DataType,
     cfg: &AllanConfig,
     threads: usize,
 ) -> Result<ChannelResult, vgyro::estimation::allan::AllanError> {
-    let data = match data_type {
-        DataType::Rate => Data::Rate(y),
-        DataType::Angle => Data::Angle(y),
-    };
     let t0 = Instant::now();
-    let points = compute_threads(data, tau0, cfg, threads)?;
-    let fit_cfg = AllanConfig::oadev_octave();
-    let same = cfg.statistic == fit_cfg.statistic
-        && cfg.grid == fit_cfg.grid
-        && cfg.max_m == fit_cfg.max_m
-        && cfg.min_terms == fit_cfg.min_terms;
-    let fit_points = if same {
-        points.clone()
-    } else {
-        compute_threads(data, tau0, &fit_cfg, threads)?
+    let (points, fit_points, y_len, streamed_time) = match input {
+        ChannelInput::Samples(y) => {
+            let data = match data_type {
+                DataType::Rate => Data::Rate(y),
+                DataType::Angle => Data::Angle(y),
+            };
+            let points = compute_threads(data, tau0, cfg, threads)?;
+            let fit_points = if same_as_fit(cfg) {
+                points.clone()
+            } else {
+                compute_threads(data, tau0, &fit_config(cfg), threads)?
+            };
+            (points, fit_points, y.len(), None)
+        }
+        ChannelInput::Streamed {
+            points,
+            fit_points,
+            samples,
+            compute_time,
+        } => (points, fit_points, samples, Some(compute_time)),
     };
     let t1 = Instant::now();
     let (fit, readoff, fit_error) = match (fit_noise(&fit_points), ieee952_readoff(&fit_points)) {
@@ -93,8 +130,8 @@ pub fn analyse_channel(
     };
     let fit_time = t1.elapsed();
     let samples = match data_type {
-        DataType::Rate => y.len(),
-        DataType::Angle => y.len().saturating_sub(1),
+        DataType::Rate => y_len,
+        DataType::Angle => y_len.saturating_sub(1),
     };
     Ok(ChannelResult {
         name: name.to_string(),
@@ -104,7 +141,7 @@ pub fn analyse_channel(
         fit,
         readoff,
         fit_error,
-        compute_time: t1 - t0,
+        compute_time: streamed_time.unwrap_or(t1 - t0),
         fit_time,
     })
 }
@@ -150,43 +187,101 @@ fn rates(y: &[f64], tau0: f64, data_type: DataType) -> Vec<f64> {
     }
 }
 
+/// The gyros' channels grouped by axis: per axis (sorted) that every gyro has, the
+/// channel of each gyro (sorted by gyro).
+pub fn axis_groups(ch: &Channels) -> Vec<Vec<usize>> {
+    let mut gyros: Vec<usize> = ch.gyro.clone();
+    gyros.sort_unstable();
+    gyros.dedup();
+    let mut axes: Vec<&String> = ch.axis.iter().collect();
+    axes.sort();
+    axes.dedup();
+    axes.iter()
+        .filter_map(|axis| {
+            gyros
+                .iter()
+                .map(|g| (0..ch.names.len()).find(|&c| ch.gyro[c] == *g && &ch.axis[c] == *axis))
+                .collect::<Option<Vec<usize>>>()
+        })
+        .collect()
+}
+
+/// Cluster size of the drift correlation over `rows` rate rows: the largest octave m
+/// with at least [`MIN_INDEPENDENT_CLUSTERS`] non-overlapping cluster pairs.
+pub fn drift_m(rows: usize) -> usize {
+    let mut m_long = 1usize;
+    while 2 * m_long * 2 * MIN_INDEPENDENT_CLUSTERS <= rows {
+        m_long *= 2;
+    }
+    m_long
+}
+
+/// The correlation matrices from one covariance engine per axis (each over the `n`
+/// gyros of that axis), read at `m = 1` and at `m_long` (one of their cluster sizes).
+pub fn correlations_from(
+    covs: &[StreamingCovariance],
+    n: usize,
+    m_long: usize,
+    tau0: f64,
+    rows: usize,
+) -> Result<Option<Correlations>, vgyro::estimation::allan::AllanError> {
+    let mut r_sum = vec![0.0; n * n];
+    let mut q_sum = vec![0.0; n * n];
+    for cov in covs {
+        let sizes = cov.cluster_sizes();
+        let (Some(white), Some(drift)) = (
+            sizes.iter().position(|&m| m == 1),
+            sizes.iter().position(|&m| m == m_long),
+        ) else {
+            return Err(vgyro::estimation::allan::AllanError::BadGrid(format!(
+                "correlations need cluster sizes 1 and {m_long}"
+            )));
+        };
+        for (sum, at) in [(&mut r_sum, white), (&mut q_sum, drift)] {
+            for i in 0..n {
+                for j in 0..n {
+                    let rho = if i == j {
+                        1.0
+                    } else {
+                        cov.correlation(at, i, j)?.unwrap_or(0.0)
+                    };
+                    sum[i * n + j] += rho;
+                }
+            }
+        }
+    }
+    if covs.is_empty() {
+        return Ok(None);
+    }
+    let k = covs.len() as f64;
+    Ok(Some(Correlations {
+        r_corr: r_sum.iter().map(|v| v / k).collect(),
+        q_corr: q_sum.iter().map(|v| v / k).collect(),
+        tau_white_s: tau0,
+        tau_drift_s: m_long as f64 * tau0,
+        rows,
+    }))
+}
+
 /// Correlations between gyros, per axis then averaged. `None` for a single gyro.
 pub fn correlations(
     ch: &Channels,
     data_type: DataType,
 ) -> Result<Option<Correlations>, vgyro::estimation::allan::AllanError> {
-    let mut gyros: Vec<usize> = ch.gyro.clone();
-    gyros.sort_unstable();
-    gyros.dedup();
-    let n = gyros.len();
+    let groups = axis_groups(ch);
+    let n = groups.first().map_or(0, Vec::len);
     if n < 2 {
         return Ok(None);
     }
-    let mut axes: Vec<&String> = ch.axis.iter().collect();
-    axes.sort();
-    axes.dedup();
     let rows = ch.data.iter().map(Vec::len).min().unwrap_or(0);
     let rows = match data_type {
         DataType::Rate => rows,
         DataType::Angle => rows.saturating_sub(1),
     };
-    let mut m_long = 1usize;
-    while 2 * m_long * 2 * MIN_INDEPENDENT_CLUSTERS <= rows {
-        m_long *= 2;
-    }
+    let m_long = drift_m(rows);
     let ms = [1usize, m_long];
-    let mut r_sum = vec![0.0; n * n];
-    let mut q_sum = vec![0.0; n * n];
-    let mut used_axes = 0usize;
-    for axis in &axes {
-        // Channel of each gyro on this axis (all gyros must have it).
-        let idx: Vec<Option<usize>> = gyros
-            .iter()
-            .map(|g| (0..ch.names.len()).find(|&c| ch.gyro[c] == *g && &ch.axis[c] == *axis))
-            .collect();
-        let Some(idx) = idx.into_iter().collect::<Option<Vec<usize>>>() else {
-            continue;
-        };
+    let mut covs = Vec::with_capacity(groups.len());
+    for idx in &groups {
         let series: Vec<Vec<f64>> = idx
             .iter()
             .map(|&c| {
@@ -205,30 +300,7 @@ pub fn correlations(
             }
             cov.push(&row)?;
         }
-        let last = cov.cluster_sizes().len() - 1;
-        for (sum, at) in [(&mut r_sum, 0usize), (&mut q_sum, last)] {
-            for i in 0..n {
-                for j in 0..n {
-                    let rho = if i == j {
-                        1.0
-                    } else {
-                        cov.correlation(at, i, j)?.unwrap_or(0.0)
-                    };
-                    sum[i * n + j] += rho;
-                }
-            }
-        }
-        used_axes += 1;
+        covs.push(cov);
     }
-    if used_axes == 0 {
-        return Ok(None);
-    }
-    let k = used_axes as f64;
-    Ok(Some(Correlations {
-        r_corr: r_sum.iter().map(|v| v / k).collect(),
-        q_corr: q_sum.iter().map(|v| v / k).collect(),
-        tau_white_s: ch.tau0,
-        tau_drift_s: m_long as f64 * ch.tau0,
-        rows,
-    }))
+    correlations_from(&covs, n, m_long, ch.tau0, rows)
 }

@@ -87,6 +87,75 @@ pub struct ColumnSpec {
 /// Rows with bad values are warned about individually up to this many per file.
 const MAX_ROW_WARNINGS: u64 = 20;
 
+/// Where the rows of a file go when it is streamed: called with the rows read so far
+/// (in `Channels::data`, with the channel layout) every few hundred thousand rows and once
+/// at the end; the rows are dropped after each call.
+pub type Flush<'a> = &'a mut dyn FnMut(&Channels) -> Result<(), String>;
+
+/// The rows of one file: kept (in memory), or handed on in blocks to a [`Flush`].
+struct Rows<'f> {
+    ch: Channels,
+    flush: Option<Flush<'f>>,
+    /// Rows per block handed on: 2^20 for one channel (four of the engine's 2^18-term
+    /// blocks, which its threads share), else 2^19 values in all, 2^12..=2^18 rows (the
+    /// channels are spread over the threads).
+    every: usize,
+    /// Rows handed on so far.
+    handed: usize,
+}
+
+impl<'f> Rows<'f> {
+    fn new(ch: Channels, flush: Option<Flush<'f>>) -> Rows<'f> {
+        let every = match ch.data.len() {
+            0 | 1 => 1 << 20,
+            n => ((1usize << 19) / n).clamp(1 << 12, 1 << 18),
+        };
+        Rows {
+            ch,
+            flush,
+            every,
+            handed: 0,
+        }
+    }
+
+    fn streaming(&self) -> bool {
+        self.flush.is_some()
+    }
+
+    /// Hands the rows on once a block is full (streaming only).
+    #[inline]
+    fn check(&mut self, path: &Path) -> Result<(), InputError> {
+        if self.flush.is_some() && self.ch.data.first().is_some_and(|c| c.len() >= self.every) {
+            self.hand_on(path)?;
+        }
+        Ok(())
+    }
+
+    fn hand_on(&mut self, path: &Path) -> Result<(), InputError> {
+        let n = self.ch.data.first().map_or(0, Vec::len);
+        let Some(flush) = self.flush.as_mut() else {
+            return Ok(());
+        };
+        if n == 0 {
+            return Ok(());
+        }
+        flush(&self.ch).map_err(|message| InputError::Other {
+            path: path.to_path_buf(),
+            message,
+        })?;
+        self.handed += n;
+        self.ch.data.iter_mut().for_each(Vec::clear);
+        Ok(())
+    }
+
+    /// The channels (without data when streamed) and the number of rows read.
+    fn finish(mut self, path: &Path) -> Result<(Channels, usize), InputError> {
+        self.hand_on(path)?;
+        let kept = self.ch.data.first().map_or(0, Vec::len);
+        Ok((self.ch, self.handed + kept))
+    }
+}
+
 /// A progress bar over `len` bytes that appears only after one second and only when
 /// stderr is a terminal.
 pub struct Progress {
@@ -195,6 +264,17 @@ pub fn read_columns(
     spec: &ColumnSpec,
     gyro_base: usize,
 ) -> Result<Channels, InputError> {
+    read_columns_to(path, spec, gyro_base, None)
+}
+
+/// [`read_columns`], streamed to `flush` when it is given (the returned channels then
+/// have no data).
+pub fn read_columns_to(
+    path: &Path,
+    spec: &ColumnSpec,
+    gyro_base: usize,
+    flush: Option<Flush<'_>>,
+) -> Result<Channels, InputError> {
     let other = |message: String| InputError::Other {
         path: path.to_path_buf(),
         message,
@@ -225,33 +305,45 @@ pub fn read_columns(
     } else {
         Box::new(counting)
     };
-    let parallel = if spec.f64le && !gz && spec.f64_columns == 1 && spec.columns == [1] {
-        parallel::read_f64le_parallel(path, len, spec)?
-    } else {
-        None
-    };
-    let data = if let Some(column) = parallel {
+    let mut rows = Rows::new(
+        Channels {
+            names,
+            gyro,
+            axis,
+            data: vec![Vec::new(); spec.columns.len()],
+            tau0: 1.0 / spec.rate_hz,
+        },
+        flush,
+    );
+    let parallel =
+        if spec.f64le && !gz && spec.f64_columns == 1 && spec.columns == [1] && !rows.streaming() {
+            parallel::read_f64le_parallel(path, len, spec)?
+        } else {
+            None
+        };
+    if let Some(column) = parallel {
         progress.set(len);
-        vec![column]
+        rows.ch.data = vec![column];
     } else if spec.f64le {
-        read_f64le(path, reader, spec, &mut progress, if gz { 0 } else { len })?
+        read_f64le(
+            path,
+            reader,
+            spec,
+            &mut progress,
+            if gz { 0 } else { len },
+            &mut rows,
+        )?;
     } else {
-        read_text(path, reader, spec, &mut progress)?
-    };
+        read_text(path, reader, spec, &mut progress, &mut rows)?;
+    }
     progress.finish();
-    if data.first().is_none_or(|c| c.len() < 3) {
+    let (ch, n) = rows.finish(path)?;
+    if n < 3 {
         return Err(other(format!(
-            "only {} usable rows: too few for an Allan deviation",
-            data.first().map_or(0, Vec::len)
+            "only {n} usable rows: too few for an Allan deviation"
         )));
     }
-    Ok(Channels {
-        names,
-        gyro,
-        axis,
-        data,
-        tau0: 1.0 / spec.rate_hz,
-    })
+    Ok(ch)
 }
 
 fn read_text(
@@ -259,9 +351,9 @@ fn read_text(
     reader: Box<dyn Read>,
     spec: &ColumnSpec,
     progress: &mut Progress,
-) -> Result<Vec<Vec<f64>>, InputError> {
+    rows: &mut Rows<'_>,
+) -> Result<(), InputError> {
     let mut r = BufReader::with_capacity(1 << 16, reader);
-    let mut out: Vec<Vec<f64>> = vec![Vec::new(); spec.columns.len()];
     let max_col = spec.columns.iter().copied().max().unwrap_or(1);
     let mut line = Vec::new();
     // Field spans (byte ranges into the trimmed line), reused across lines.
@@ -314,9 +406,10 @@ fn read_text(
             row_problem(path, line_no, &p, spec.strict, &mut bad)?;
             continue;
         }
-        for (o, &v) in out.iter_mut().zip(&row) {
+        for (o, &v) in rows.ch.data.iter_mut().zip(&row) {
             o.push(v);
         }
+        rows.check(path)?;
     }
     if bad > MAX_ROW_WARNINGS {
         tracing::warn!(
@@ -326,7 +419,7 @@ fn read_text(
             bad - MAX_ROW_WARNINGS
         );
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Byte ranges of the fields of `text`: comma separated (each trimmed) when it has a
@@ -373,7 +466,8 @@ fn read_f64le(
     spec: &ColumnSpec,
     progress: &mut Progress,
     expected_bytes: u64,
-) -> Result<Vec<Vec<f64>>, InputError> {
+    out: &mut Rows<'_>,
+) -> Result<(), InputError> {
     let width = spec.f64_columns.max(1);
     if let Some(&c) = spec.columns.iter().find(|&&c| c > width) {
         return Err(InputError::Other {
@@ -383,14 +477,15 @@ fn read_f64le(
     }
     let row_bytes = 8 * width;
     // Exact capacity from the file size when it is not compressed: no regrowth copies.
-    let rows_hint = if expected_bytes > 0 {
+    let rows_hint = if expected_bytes > 0 && !out.streaming() {
         usize::try_from(expected_bytes / row_bytes as u64).unwrap_or(0)
     } else {
         0
     };
-    let mut out: Vec<Vec<f64>> = (0..spec.columns.len())
-        .map(|_| Vec::with_capacity(rows_hint))
-        .collect();
+    out.ch
+        .data
+        .iter_mut()
+        .for_each(|c| c.reserve_exact(rows_hint));
     // About 1 MiB per read, a whole number of rows.
     let mut buf = vec![0u8; row_bytes * (1usize << 17).div_ceil(width)];
     let mut have = 0usize;
@@ -407,7 +502,7 @@ fn read_f64le(
         // Fast path, one column of a one-column file with every value finite: one decode
         // loop straight into the output (same values as the row loop).
         if width == 1 && spec.columns == [1] && block.chunks_exact(8).all(|b| le(b).is_finite()) {
-            out[0].extend(block.chunks_exact(8).map(|b| le(b) * spec.scale));
+            out.ch.data[0].extend(block.chunks_exact(8).map(|b| le(b) * spec.scale));
             rows += full as u64;
         } else {
             for rec in block.chunks_exact(row_bytes) {
@@ -437,11 +532,12 @@ fn read_f64le(
                     }
                     continue;
                 }
-                for (o, &c) in out.iter_mut().zip(&spec.columns) {
+                for (o, &c) in out.ch.data.iter_mut().zip(&spec.columns) {
                     o.push(value(c) * spec.scale);
                 }
             }
         }
+        out.check(path)?;
         buf.copy_within(full * row_bytes..have, 0);
         have -= full * row_bytes;
         progress.tick();
@@ -456,11 +552,36 @@ fn read_f64le(
             message: format!("{have} trailing bytes do not make a whole row of {width} f64"),
         });
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Decodes a board dump: every gyro and axis in the sensor frame, rad/s.
 pub fn read_dump(path: &Path, config: &Path) -> Result<Channels, InputError> {
+    read_dump_to(path, config, None)
+}
+
+/// Channel names, gyros and axes of a dump of `n_gyros` gyros.
+fn dump_layout(n_gyros: usize) -> (Vec<String>, Vec<usize>, Vec<String>) {
+    let mut names = Vec::new();
+    let mut gyro = Vec::new();
+    let mut axis = Vec::new();
+    for g in 0..n_gyros {
+        for a in ["x", "y", "z"] {
+            names.push(format!("g{g}.{a}"));
+            gyro.push(g);
+            axis.push(a.to_string());
+        }
+    }
+    (names, gyro, axis)
+}
+
+/// [`read_dump`], streamed to `flush` when it is given (the returned channels then have
+/// no data).
+pub fn read_dump_to(
+    path: &Path,
+    config: &Path,
+    flush: Option<Flush<'_>>,
+) -> Result<Channels, InputError> {
     let cfg = vgyro::config::Config::load(config).map_err(|e| InputError::Other {
         path: config.to_path_buf(),
         message: e.to_string(),
@@ -474,7 +595,17 @@ pub fn read_dump(path: &Path, config: &Path) -> Result<Channels, InputError> {
     let mut progress = Progress::new(len, &file_stem(path));
     let mut dec = Decoder::new();
     let mut buf = vec![0u8; 1 << 16];
-    let mut data: Vec<Vec<f64>> = Vec::new();
+    // The layout is set at the first sample (the descriptor gives the gyro count and rate).
+    let mut rows = Rows::new(
+        Channels {
+            names: Vec::new(),
+            gyro: Vec::new(),
+            axis: Vec::new(),
+            data: Vec::new(),
+            tau0: 0.0,
+        },
+        flush,
+    );
     let (mut n_gyros, mut rate_hz) = (0usize, 0.0f64);
     let (mut skipped_invalid, mut gaps, mut decode_errors) = (0u64, 0u64, 0u64);
     let mut consumed = 0u64;
@@ -508,7 +639,24 @@ pub fn read_dump(path: &Path, config: &Path) -> Result<Channels, InputError> {
         if n_gyros == 0 {
             n_gyros = s.n_gyros;
             rate_hz = proc.scale().map_or(0.0, |sc| sc.sample_rate_hz);
-            data = vec![Vec::new(); 3 * n_gyros];
+            let (names, gyro, axis) = dump_layout(n_gyros);
+            rows = Rows::new(
+                Channels {
+                    names,
+                    gyro,
+                    axis,
+                    data: vec![Vec::new(); 3 * n_gyros],
+                    tau0: 1.0 / rate_hz,
+                },
+                rows.flush.take(),
+            );
+            if rows.streaming() && !(rate_hz.is_finite() && rate_hz > 0.0) {
+                return Err(InputError::Offset {
+                    path: path.to_path_buf(),
+                    offset: rx.offset,
+                    message: format!("sample rate {rate_hz} Hz is not usable"),
+                });
+            }
         }
         if s.n_gyros != n_gyros {
             return Err(InputError::Offset {
@@ -524,10 +672,10 @@ pub fn read_dump(path: &Path, config: &Path) -> Result<Channels, InputError> {
         }
         for g in 0..n_gyros {
             for a in 0..3 {
-                data[3 * g + a].push(s.gyro_sensor[g][a]);
+                rows.ch.data[3 * g + a].push(s.gyro_sensor[g][a]);
             }
         }
-        Ok(())
+        rows.check(path)
     };
     loop {
         let n = file.read(&mut buf).map_err(io_err(path))?;
@@ -564,27 +712,146 @@ pub fn read_dump(path: &Path, config: &Path) -> Result<Channels, InputError> {
             path.display()
         );
     }
-    if n_gyros == 0 || !(rate_hz.is_finite() && rate_hz > 0.0) || data[0].len() < 3 {
+    let (ch, n) = rows.finish(path)?;
+    if n_gyros == 0 || !(rate_hz.is_finite() && rate_hz > 0.0) || n < 3 {
         return Err(InputError::Other {
             path: path.to_path_buf(),
             message: "no usable gyro samples (is it a vgyro dump, with a descriptor?)".into(),
         });
     }
-    let mut names = Vec::new();
-    let mut gyro = Vec::new();
-    let mut axis = Vec::new();
-    for g in 0..n_gyros {
-        for a in ["x", "y", "z"] {
-            names.push(format!("g{g}.{a}"));
-            gyro.push(g);
-            axis.push(a.to_string());
+    Ok(ch)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Hands its bytes out 1, 2, ..., 13 at a time, so rows are split across reads.
+    struct Trickle {
+        data: Vec<u8>,
+        at: usize,
+        step: usize,
+    }
+
+    impl Read for Trickle {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            let n = (self.step % 13 + 1)
+                .min(buf.len())
+                .min(self.data.len() - self.at);
+            self.step += 1;
+            buf[..n].copy_from_slice(&self.data[self.at..self.at + n]);
+            self.at += n;
+            Ok(n)
         }
     }
-    Ok(Channels {
-        names,
-        gyro,
-        axis,
-        data,
-        tau0: 1.0 / rate_hz,
-    })
+
+    fn spec(f64le: bool, strict: bool) -> ColumnSpec {
+        ColumnSpec {
+            columns: vec![1, 3],
+            rate_hz: 10.0,
+            skip_rows: 1,
+            scale: 2.0,
+            gz: false,
+            strict,
+            f64le,
+            f64_columns: 3,
+            threads: 1,
+        }
+    }
+
+    /// Reads `bytes` whole (kept) or trickled and streamed in blocks of `every` rows:
+    /// the rows, their count and the number of blocks handed on.
+    fn read(
+        bytes: &[u8],
+        spec: &ColumnSpec,
+        every: Option<usize>,
+    ) -> Result<(Vec<Vec<f64>>, usize, usize), InputError> {
+        let path = Path::new("t.dat");
+        let mut got: Vec<Vec<f64>> = vec![Vec::new(); spec.columns.len()];
+        let mut blocks = 0usize;
+        let (kept, n) = {
+            let mut flush = |ch: &Channels| -> Result<(), String> {
+                for (g, c) in got.iter_mut().zip(&ch.data) {
+                    g.extend_from_slice(c);
+                }
+                blocks += 1;
+                Ok(())
+            };
+            let reader: Box<dyn Read> = match every {
+                Some(_) => Box::new(Trickle {
+                    data: bytes.to_vec(),
+                    at: 0,
+                    step: 0,
+                }),
+                None => Box::new(std::io::Cursor::new(bytes.to_vec())),
+            };
+            let ch = Channels {
+                names: vec!["a".into(), "b".into()],
+                gyro: vec![0, 1],
+                axis: vec!["c1".into(), "c3".into()],
+                data: vec![Vec::new(); 2],
+                tau0: 0.1,
+            };
+            let mut rows = Rows::new(ch, every.map(|_| &mut flush as Flush<'_>));
+            if let Some(e) = every {
+                rows.every = e;
+            }
+            let mut progress = Progress::new(0, "t");
+            if spec.f64le {
+                read_f64le(path, reader, spec, &mut progress, 0, &mut rows)?;
+            } else {
+                read_text(path, reader, spec, &mut progress, &mut rows)?;
+            }
+            let (ch, n) = rows.finish(path)?;
+            (ch.data, n)
+        };
+        let data = if every.is_some() { got } else { kept };
+        Ok((data, n, blocks))
+    }
+
+    #[test]
+    fn streamed_rows_equal_kept_rows_for_any_split() {
+        // Text with a header, a comment, a bad value and a short row in the middle.
+        let mut text = String::from("a b c\n");
+        let mut f64s = Vec::new();
+        for k in 0..500 {
+            match k {
+                100 => text.push_str("1 2 x\n"),
+                250 => text.push_str("# comment\n"),
+                300 => text.push_str("5 6\n"),
+                _ => text.push_str(&format!("{k}.5 {} {}e-3\n", k * 2, k * 3)),
+            }
+            let v = [
+                k as f64,
+                1.0,
+                if k == 200 { f64::NAN } else { k as f64 * 0.25 },
+            ];
+            f64s.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        }
+        for (bytes, f64le) in [(text.as_bytes(), false), (&f64s[..], true)] {
+            let s = spec(f64le, false);
+            let (kept, n, _) = read(bytes, &s, None).unwrap();
+            // Text: 500 lines less the bad value, the comment and the short row; f64le:
+            // 500 rows less the one with a NaN.
+            assert_eq!(n, if f64le { 499 } else { 497 });
+            assert_eq!(kept[0].len(), n);
+            for every in [1usize, 7, 64, 10_000] {
+                let (streamed, m, blocks) = read(bytes, &s, Some(every)).unwrap();
+                assert_eq!((m, &streamed), (n, &kept), "f64le {f64le} every {every}");
+                assert!(blocks >= n / every.max(1), "{blocks} blocks of {every}");
+            }
+            // --strict stops at the same place either way.
+            let s = spec(f64le, true);
+            let want = read(bytes, &s, None).map(|_| ()).unwrap_err().to_string();
+            let got = read(bytes, &s, Some(7))
+                .map(|_| ())
+                .unwrap_err()
+                .to_string();
+            assert_eq!(got, want);
+            assert!(
+                want.contains(if f64le { "byte offset" } else { "t.dat:102:" }),
+                "{want}"
+            );
+        }
+    }
 }

@@ -247,30 +247,11 @@ fn load_streamed(
     let mut results = Vec::new();
     let mut corr = None;
     for (path, is_dump) in &inputs {
-        let mut engines: Option<streamed::Engines> = None;
-        let mut flush = |ch: &Channels| -> Result<(), String> {
-            if engines.is_none() {
-                engines = Some(streamed::Engines::new(ch, &settings)?);
-            }
-            match engines.as_mut() {
-                Some(e) => e.push(ch),
-                None => Ok(()),
-            }
-        };
-        let ch = if *is_dump {
-            let cfg = args
-                .config
-                .as_ref()
-                .context("a dump needs --config (the board's gyro count and scale)")?;
-            input::read_dump_to(path, cfg, Some(&mut flush as input::Flush<'_>))?
-        } else {
-            let base = all
-                .as_ref()
-                .map_or(0, |c| c.gyro.iter().max().map_or(0, |g| g + 1));
-            let spec = spec.as_ref().context("--input needs --rate HZ")?;
-            input::read_columns_to(path, spec, base, Some(&mut flush as input::Flush<'_>))?
-        };
-        let e = engines.context("no rows were read")?;
+        let (read, fed) = read_ahead(args, path, *is_dump, spec.as_ref(), &all, &settings)?;
+        // An engine error first: it is what stopped the reader.
+        let e = fed.map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let ch = read?;
+        let e = e.context("no rows were read")?;
         let (r, c) = e
             .finish(&ch, &settings)
             .with_context(|| path.display().to_string())?;
@@ -281,6 +262,88 @@ fn load_streamed(
     let names: Vec<String> = inputs.iter().map(|p| p.0.display().to_string()).collect();
     let ch = all.context("no input")?;
     Ok((ch, results, corr, names.join(", ")))
+}
+
+/// What [`read_ahead`] returns: the reader's result (the channel layout) and the engines'.
+type ReadAhead = (
+    Result<Channels, input::InputError>,
+    Result<Option<streamed::Engines>, String>,
+);
+
+/// Streams one input file (`is_dump`: a board dump) into new engines: it is read and
+/// decoded on a thread of its own a block ahead of the engines (at most two blocks in
+/// flight, their buffers handed back to the reader), so reading and computing overlap.
+/// An engine error stops the reader.
+fn read_ahead(
+    args: &Args,
+    path: &std::path::Path,
+    is_dump: bool,
+    spec: Option<&ColumnSpec>,
+    all: &Option<Channels>,
+    settings: &streamed::Settings,
+) -> anyhow::Result<ReadAhead> {
+    let cfg = match is_dump {
+        true => Some(
+            args.config
+                .as_ref()
+                .context("a dump needs --config (the board's gyro count and scale)")?,
+        ),
+        false => None,
+    };
+    let spec = match is_dump {
+        true => None,
+        false => Some(spec.context("--input needs --rate HZ")?),
+    };
+    let base = all
+        .as_ref()
+        .map_or(0, |c| c.gyro.iter().max().map_or(0, |g| g + 1));
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Channels>(1);
+    let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<Vec<f64>>>();
+    Ok(std::thread::scope(|scope| {
+        let reader = scope.spawn(move || {
+            let mut flush = |ch: &mut Channels| -> Result<(), String> {
+                let mut spare = back_rx.try_recv().unwrap_or_default();
+                spare.iter_mut().for_each(Vec::clear);
+                spare.resize_with(ch.data.len(), Vec::new);
+                std::mem::swap(&mut spare, &mut ch.data);
+                let block = Channels {
+                    names: ch.names.clone(),
+                    gyro: ch.gyro.clone(),
+                    axis: ch.axis.clone(),
+                    data: spare,
+                    tau0: ch.tau0,
+                };
+                tx.send(block)
+                    .map_err(|_| "stopped: the engines failed".to_string())
+            };
+            let sink = Some(&mut flush as input::Flush<'_>);
+            match (cfg, spec) {
+                (Some(cfg), _) => input::read_dump_to(path, cfg, sink),
+                (None, Some(spec)) => input::read_columns_to(path, spec, base, sink),
+                (None, None) => Err(input::InputError::Other {
+                    path: path.to_path_buf(),
+                    message: "no dump config and no column spec".into(),
+                }),
+            }
+        });
+        let fed = (move || {
+            let mut engines: Option<streamed::Engines> = None;
+            for block in rx {
+                if engines.is_none() {
+                    engines = Some(streamed::Engines::new(&block, settings)?);
+                }
+                if let Some(e) = engines.as_mut() {
+                    e.push(&block)?;
+                }
+                let _ = back_tx.send(block.data);
+            }
+            Ok(engines)
+        })();
+        let read = reader
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p));
+        (read, fed)
+    }))
 }
 
 /// The channels of one more input file after those of the files before.

@@ -89,8 +89,9 @@ const MAX_ROW_WARNINGS: u64 = 20;
 
 /// Where the rows of a file go when it is streamed: called with the rows read so far
 /// (in `Channels::data`, with the channel layout) every few hundred thousand rows and once
-/// at the end; the rows are dropped after each call.
-pub type Flush<'a> = &'a mut dyn FnMut(&Channels) -> Result<(), String>;
+/// at the end; it may take the rows (or swap in other buffers): what is left is cleared
+/// after each call.
+pub type Flush<'a> = &'a mut dyn FnMut(&mut Channels) -> Result<(), String>;
 
 /// The rows of one file: kept (in memory), or handed on in blocks to a [`Flush`].
 struct Rows<'f> {
@@ -139,7 +140,7 @@ impl<'f> Rows<'f> {
         if n == 0 {
             return Ok(());
         }
-        flush(&self.ch).map_err(|message| InputError::Other {
+        flush(&mut self.ch).map_err(|message| InputError::Other {
             path: path.to_path_buf(),
             message,
         })?;
@@ -770,7 +771,7 @@ mod tests {
         let mut got: Vec<Vec<f64>> = vec![Vec::new(); spec.columns.len()];
         let mut blocks = 0usize;
         let (kept, n) = {
-            let mut flush = |ch: &Channels| -> Result<(), String> {
+            let mut flush = |ch: &mut Channels| -> Result<(), String> {
                 for (g, c) in got.iter_mut().zip(&ch.data) {
                     g.extend_from_slice(c);
                 }

@@ -107,6 +107,32 @@ fn block_sum(x: &[f64], m: usize, span: usize, lo: usize, hi: usize) -> f64 {
     acc.iter().sum::<f64>() + tail
 }
 
+/// The blocked order of the overlapping sums over `n` points: block by block of [`BLOCK`]
+/// term indices, every `m` of `ms` in each, `block` adding the terms `k0..k1` at `m`
+/// (cut at each m's last term); one definition for the batch and the streaming kernels.
+/// A macro, not a function taking a closure: the closure would not be inlined into the
+/// AVX2 builds (and so would be compiled without AVX2).
+macro_rules! blockwise {
+    ($n:expr, $ms:expr, $span:expr, $range:expr, |$m:ident, $k0:ident, $k1:ident| $block:expr) => {{
+        let (n, ms, span, range): (usize, &[usize], usize, std::ops::Range<usize>) =
+            ($n, $ms, $span, $range);
+        let mut out = vec![0.0; ms.len()];
+        let mut start = range.start;
+        while start < range.end {
+            let end = (start + BLOCK).min(range.end);
+            for (o, &$m) in out.iter_mut().zip(ms) {
+                let terms = n.saturating_sub(span * $m);
+                if start < terms {
+                    let ($k0, $k1) = (start, end.min(terms));
+                    *o += $block;
+                }
+            }
+            start = end;
+        }
+        out
+    }};
+}
+
 /// Overlapping sums for every `m` in `ms` over the term indices `range` (a whole number of
 /// [`BLOCK`]s from a block boundary, as the caller splits the work): entry `i` is the sum of
 /// the squared span-`span` differences at `ms[i]` over the k in `range` that have a term.
@@ -147,36 +173,9 @@ fn overlapping_sums_impl(
     span: usize,
     range: std::ops::Range<usize>,
 ) -> Vec<f64> {
-    blockwise(x.len(), ms, span, range, |m, k0, k1| {
-        block_sum(x, m, span, k0, k1)
-    })
-}
-
-/// The blocked order of the overlapping sums over `n` points: block by block of [`BLOCK`]
-/// term indices, every `m` of `ms` in each, `block(m, k0, k1)` adding the terms
-/// `k0..k1` (cut at each m's last term); one definition for the batch and the
-/// streaming kernels.
-#[inline(always)]
-fn blockwise(
-    n: usize,
-    ms: &[usize],
-    span: usize,
-    range: std::ops::Range<usize>,
-    block: impl Fn(usize, usize, usize) -> f64,
-) -> Vec<f64> {
-    let mut out = vec![0.0; ms.len()];
-    let mut k0 = range.start;
-    while k0 < range.end {
-        let k1 = (k0 + BLOCK).min(range.end);
-        for (o, &m) in out.iter_mut().zip(ms) {
-            let terms = n.saturating_sub(span * m);
-            if k0 < terms {
-                *o += block(m, k0, k1.min(terms));
-            }
-        }
-        k0 = k1;
-    }
-    out
+    blockwise!(x.len(), ms, span, range, |m, k0, k1| block_sum(
+        x, m, span, k0, k1
+    ))
 }
 
 /// [`block_sum`] over a compensated angle kept as two arrays, `hi + lo` (see
@@ -280,9 +279,9 @@ fn overlapping_sums_dd_impl(
     range: std::ops::Range<usize>,
 ) -> Vec<f64> {
     let n = hi.len().min(lo.len());
-    blockwise(n, ms, span, range, |m, k0, k1| {
-        block_sum_dd(hi, lo, m, span, k0, k1)
-    })
+    blockwise!(n, ms, span, range, |m, k0, k1| block_sum_dd(
+        hi, lo, m, span, k0, k1
+    ))
 }
 
 /// Non-overlapping sum (stride `m`) of squared span-`span` differences, compensated.

@@ -3,7 +3,7 @@
 little-endian f64 rate samples (rad/s) of one gyro axis, a bias plus white noise plus a rate
 random walk, in chunks of 2^22 samples so that memory stays small whatever N is.
 
-    python3 bench/allan_stream_input.py 1e9 /var/tmp/allan-1e9.f64
+    python3 bench/allan_stream_input.py 1e9 allan-1e9.f64
 
 (8 bytes a sample: 10^9 samples are 8 GB; the file is not part of the repository.)
 """

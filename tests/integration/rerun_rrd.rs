@@ -381,6 +381,11 @@ fn spawn_sink_starts_a_viewer_and_streams_to_it() {
         {
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
+        // A viewer that ignored SIGINT for 10 s is not left running after the test.
+        let _ = Command::new("kill")
+            .args(["-KILL", pid.trim()])
+            .stderr(std::process::Stdio::null())
+            .status();
     }
     assert!(
         out.status.success(),

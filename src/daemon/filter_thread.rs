@@ -200,6 +200,7 @@ fn run(
                     }
                     if let Some(o) = &settings.online {
                         feed_identifier(
+                            (src, identifiers.len()),
                             &mut identifiers[src],
                             o,
                             &banks[src],
@@ -392,6 +393,7 @@ fn run(
 
 /// Feeds one second to the source's identifier (created at its first second).
 fn feed_identifier(
+    (src, sources): (usize, usize),
     id: &mut Option<Identifier>,
     settings: &crate::estimation::online::OnlineSettings,
     bank: &BankState,
@@ -399,7 +401,7 @@ fn feed_identifier(
     deterministic: bool,
 ) {
     if id.is_none() && s.n_gyros > 0 {
-        match Identifier::new(s.n_gyros, *settings, deterministic) {
+        match Identifier::new(s.n_gyros, *settings, deterministic, (src, sources)) {
             Ok(i) => *id = Some(i),
             Err(e) => tracing::error!(error = %e, "online identification disabled"),
         }

@@ -49,6 +49,9 @@ pub struct Identifier {
     online: OnlineNoise,
     period_s: u32,
     since_fit: u32,
+    /// Seconds the first fit waits beyond its period, so that the boards of one daemon
+    /// fit in different seconds (see [`Identifier::new`]).
+    delay_s: u32,
     busy: bool,
     jobs: Option<Sender<Job>>,
     results: Receiver<FitResult>,
@@ -60,11 +63,15 @@ pub struct Identifier {
 }
 
 impl Identifier {
-    /// Starts identification for `n` gyros (and its fitting thread).
+    /// Starts identification for `n` gyros (and its fitting thread). Board `source` of
+    /// `sources` has its fits `source / sources` of a period after board 0's: with every
+    /// board's fit due in the same second, eight boards of 16 gyros dropped output rows in
+    /// that second (README, "Many boards"); board 0 (and a one-board daemon) is unchanged.
     pub fn new(
         n: usize,
         settings: OnlineSettings,
         deterministic: bool,
+        (source, sources): (usize, usize),
     ) -> Result<Identifier, String> {
         let online = OnlineNoise::new(n, settings).map_err(|e| e.to_string())?;
         let (jtx, jrx) = bounded::<Job>(1);
@@ -104,6 +111,8 @@ impl Identifier {
             online,
             period_s: settings.retune_period_s.max(1),
             since_fit: 0,
+            delay_s: (u64::from(settings.retune_period_s.max(1)) * source as u64
+                / sources.max(1) as u64) as u32,
             busy: false,
             jobs: Some(jtx),
             results: rrx,
@@ -163,7 +172,12 @@ impl Identifier {
             && !self.busy
             && self.online.stationary_s() >= self.online.settings().min_stationary_s as usize
         {
-            if let Some(tx) = &self.jobs {
+            if self.delay_s > 0 {
+                // This board's first fit: its share of a period after board 0's (every
+                // board reaches the stationary minimum in the same second).
+                self.since_fit = self.period_s.saturating_sub(self.delay_s);
+                self.delay_s = 0;
+            } else if let Some(tx) = &self.jobs {
                 match tx.try_send(Job {
                     online: self.online.clone(),
                     current: current(),

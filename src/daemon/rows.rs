@@ -109,7 +109,8 @@ fn may_tie(x: f64) -> bool {
     let tz = m.trailing_zeros() as i32;
     let (m, q) = (m >> tz, q + tz);
     let m_bits = f64::from(64 - m.leading_zeros());
-    q < 0 && m_bits * std::f64::consts::LOG10_2 + f64::from(-q) * 5f64.log10() < 20.0
+    let log10_2 = std::f64::consts::LOG10_2;
+    q < 0 && m_bits * log10_2 + f64::from(-q) * (1.0 - log10_2) < 20.0
 }
 
 /// Appends `x` exactly as `format!("{x}")` writes it: the shortest digits that read back

@@ -7,7 +7,13 @@ mod checks;
 
 #[test]
 fn decode_corpus_replays_clean() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/fuzz/corpus/decode");
+    // The crate's directory as cargo gives it when the test runs (a test binary reused
+    // from a build of the same tree at another path still finds the corpus); the
+    // compile-time path when run by hand.
+    let root = std::env::var("CARGO_MANIFEST_DIR")
+        .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_string());
+    let dir = format!("{root}/fuzz/corpus/decode");
+    let dir = dir.as_str();
     let mut n = 0;
     for e in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{dir}: {e}")) {
         let p = e.unwrap().path();

@@ -43,8 +43,10 @@ fn parse_num(s: &str) -> i64 {
 }
 
 fn vectors() -> Vec<Vector> {
-    let spec = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/SPEC.md"))
-        .expect("read SPEC.md");
+    // The crate's directory at run time (see tests/fuzz_corpus.rs), else at compile time.
+    let root = std::env::var("CARGO_MANIFEST_DIR")
+        .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_string());
+    let spec = std::fs::read_to_string(format!("{root}/SPEC.md")).expect("read SPEC.md");
     let mut out = Vec::new();
     let mut lines = spec.lines();
     while let Some(l) = lines.next() {

@@ -138,12 +138,16 @@ def board_toml(n, rate, seed):
             "rrw_deg_per_h_per_sqrt_h = 3.0\nrho_n = 0.5\nrho_b = 0.5\n")
 
 
-def daemon_toml(n, rate, ports, d, outputs, udp_port, serve_port, domain, rt_prio):
+def daemon_toml(n, rate, ports, d, outputs, udp_port, serve_port, domain, rt_prio,
+                read_interval_ms=0):
     t = f"[board]\nn_gyros = {n}\nnominal_rate_hz = {rate}\n\n"
     if rt_prio:
         t += f"[filter_thread]\nrealtime_priority = {rt_prio}\n\n"
     for p in ports:
-        t += f"[[serial]]\nport = \"{p}\"\n\n"
+        t += f"[[serial]]\nport = \"{p}\"\n"
+        if read_interval_ms:
+            t += f"min_read_interval_ms = {read_interval_ms}\n"
+        t += "\n"
     t += ("[run]\nsource = \"serial\"\nhealth_period_s = 1.0\nreport_period_s = 10.0\n\n"
           "[fusion]\narw_deg_per_sqrt_h = 0.3\nrrw_deg_per_h_per_sqrt_h = 3.0\n"
           "rho_n = 0.5\nrho_b = 0.5\nbandwidth_hz = 10.0\n\n"
@@ -205,15 +209,17 @@ def measure(a, n, rate, boards, root):
     udp.bind(("127.0.0.1", 0))
     outputs = a.outputs.split(",") if a.outputs else []
     text = daemon_toml(n, rate, ports, d, outputs, udp.getsockname()[1], free_port(),
-                       100 + (os.getpid() + n + rate + boards) % 120, a.realtime_priority)
+                       100 + (os.getpid() + n + rate + boards) % 120, a.realtime_priority,
+                       a.read_interval_ms)
     cfg = os.path.join(d, "daemon.toml")
     open(cfg, "w").write(text)
-    cmd = [a.bin, "run", "--config", cfg, "--duration-s", str(total_s + 30)]
+    cmd = [a.bin, "run", "--config", cfg, "--duration-s", str(total_s + 30), "--json"]
     if "csv" in outputs:
         cmd += ["--output-csv", os.path.join(d, "out-{source}.csv")]
     log_path = os.path.join(d, "daemon.log")
     log = open(log_path, "w")
-    daemon = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=log)
+    summary_path = os.path.join(d, "summary.json")
+    daemon = subprocess.Popen(cmd, stdout=open(summary_path, "w"), stderr=log)
     time.sleep(1.0)
     stop = mp.Event()
     behind = [mp.Value("q", 0) for _ in range(boards)]
@@ -264,6 +270,12 @@ def measure(a, n, rate, boards, root):
             if h:
                 health.append(h)
     samples = rate * boards * el
+    try:
+        out = json.load(open(summary_path)).get("output", {})
+    except (OSError, ValueError):
+        out = {}
+    run_lag = {k: round(out[f"latency_us_{k}"] / 1e3, 3) if f"latency_us_{k}" in out else None
+               for k in ("p99", "p999", "max")}
     lag = [h["output_lag_p99_ms"] for h in health
            if h.get("output_lag_p99_ms") == h.get("output_lag_p99_ms")]
     step = [h["step_p99_us"] for h in health if "step_p99_us" in h]
@@ -276,10 +288,13 @@ def measure(a, n, rate, boards, root):
                hwm_mib=round(hwm, 1), harness_cpu_pct=round(100.0 * (h1 - h0) / el, 1),
                lag_p99_ms_worst=round(max(lag), 3) if lag else None,
                lag_p99_ms_median=round(sorted(lag)[len(lag) // 2], 3) if lag else None,
+               # Over every row of the run (start-up and warm-up included).
+               run_lag_ms_p99=run_lag["p99"], run_lag_ms_p999=run_lag["p999"],
+               run_lag_ms_max=run_lag["max"],
                step_p99_us_worst=round(max(step), 1) if step else None,
                udp_per_s=round((udp1 - udp0) / el, 1), health_lines=len(health),
                pacer_behind_max_ms=round(max(v.value for v in behind) * 1e-3, 2), threads=per_thread[:6],
-               exit=daemon.returncode, **drops)
+               read_interval_ms=a.read_interval_ms, exit=daemon.returncode, **drops)
     if not a.keep:
         shutil.rmtree(d, ignore_errors=True)
     else:
@@ -314,6 +329,9 @@ def main():
     ap.add_argument("--realtime-priority", type=int, default=0,
                     help="run the filter thread SCHED_FIFO at this priority (needs root or "
                     "CAP_SYS_NICE; [filter_thread] realtime_priority)")
+    ap.add_argument("--read-interval-ms", type=int, default=0,
+                    help="[[serial]] min_read_interval_ms of every port (batching on "
+                    "wake-up; 0 = read as the bytes come)")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 unless every run exited cleanly, logged its health every "
                     "second and delivered its datagrams (CI's brief run)")
@@ -327,9 +345,10 @@ def main():
     else:
         configs = MATRICES[a.matrix]
     print("| N | rate, Hz | boards | samples/s | CPU, % of a core | CPU per sample, us "
-          "| p99 lag, ms (worst s / median s) | filter step p99, us | ring / output / "
+          "| p99 lag, ms (worst s / median s) | whole run lag p99 / p99.9 / max, ms "
+          "| filter step p99, us | ring / output / "
           "viewer drops | VmRSS / peak, MiB | busiest threads, % | pacers + UDP drain, % |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rows = []
     for n, rate, boards in configs:
         r = measure(a, n, rate, boards, root)
@@ -337,6 +356,7 @@ def main():
         th = ", ".join(f"{k} {p:.0f}" for p, k in r["threads"][:4])
         print(f"| {n} | {rate} | {boards} | {r['samples_per_s']} | {r['cpu_pct']} | "
               f"{r['cpu_us_per_sample']} | {r['lag_p99_ms_worst']} / {r['lag_p99_ms_median']} | "
+              f"{r['run_lag_ms_p99']} / {r['run_lag_ms_p999']} / {r['run_lag_ms_max']} | "
               f"{r['step_p99_us_worst']} | {r['ring_drops']} / {r['output_drops']} / "
               f"{r['viewer_drops']} | {r['rss_mib']} / {r['hwm_mib']} | {th} | "
               f"{r['harness_cpu_pct']} |", flush=True)

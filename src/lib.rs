@@ -18,7 +18,8 @@
 //!        EstimatorBank: optimal fixed combination, Kalman virtual gyro (first level),
 //!                   attitude error-state filter on the fused rate (second level)
 //!        Identifier: 1 Hz means -> streaming Allan covariance; every period a copy
-//!                   goes to the "vgyro-identify" thread, whose fit comes back as a
+//!                   goes to the "vgyro-identify" thread (SCHED_IDLE live: never
+//!                   beside the filter at its priority), whose fit comes back as a
 //!                   guarded retune of the estimators (never waited for, live)
 //!        UdpOutput: each sample's datagram, sent right here (batches, destinations,
 //!                   non-blocking sockets: never waits; SIGHUP hands it new ones)
@@ -36,7 +37,7 @@
 //!  Rerun thread "vgyro-rerun": column sends -> spawn / connect / serve / .rrd sinks
 //!
 //!  filter thread --every sample + its gyros--> bounded ROS 2 queue (drop + count live;
-//!        |                                     wait in a replay)
+//!        |                                     wait in a replay; one wake-up per pass)
 //!        v
 //!  ROS 2 thread "vgyro-ros2" ([ros2]): Imu, gyro<i>, 1 Hz health -> DDS writers
 //!        (RustDDS; the messages are outputs::ros2_msgs, the MCAP recording's too)
@@ -47,8 +48,10 @@
 //!
 //! Per sample, two threads wake: the reader (its port readable) and the filter (the
 //! ring). Each further hand-off cost about 0.5-0.8 % of a core at 200 Hz on the 2-core
-//! test VM, which is why the datagrams leave from the filter thread and the output thread
-//! takes its rows in bulk.
+//! test VM, which is why the datagrams leave from the filter thread, the output thread
+//! takes its rows in bulk and the ROS 2 publisher is woken once per pass of the filter
+//! thread. `[[serial]] min_read_interval_ms` batches on wake-up: one read, and one
+//! chain of wake-ups, per interval instead of per frame, for up to that much latency.
 //!
 //! The reader never blocks on the filter; the filter never blocks on an output in live
 //! mode; every drop is counted. Replays lose nothing, so their output is reproducible

@@ -347,6 +347,19 @@ mod tests {
     }
 
     #[test]
+    fn a_read_interval_past_the_tty_buffer_names_its_key_and_line() {
+        let text = "[[serial]]\nport = \"/dev/ttyUSB0\"\nmin_read_interval_ms = 51\n";
+        let err = Config::from_str_named(text, Path::new("z.toml")).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "z.toml:3: key `serial[0].min_read_interval_ms`: 51 ms is more than 50 ms (the tty layer buffers 4 KiB)"
+        );
+        let ok = "[[serial]]\nport = \"/dev/ttyUSB0\"\nmin_read_interval_ms = 50\n";
+        let cfg = Config::from_str_named(ok, Path::new("z.toml")).unwrap();
+        assert_eq!(cfg.serial[0].min_read_interval_ms, 50);
+    }
+
+    #[test]
     fn a_file_without_ports_or_simulator_is_not_runnable() {
         let cfg = Config::from_str_named("[board]\nn_gyros = 3\n", Path::new("w.toml")).unwrap();
         let err = cfg.check_runnable().unwrap_err();

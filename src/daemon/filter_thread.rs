@@ -24,6 +24,7 @@
 use crate::daemon::board::BoardConfig;
 use crate::daemon::estimators::{Estimates, EstimatorBank, FusionSettings};
 use crate::daemon::front_end::{ProcessCounters, Processor};
+use crate::daemon::histogram::LogHistogram;
 use crate::daemon::identify_thread::{FitResult, Identifier};
 use crate::daemon::ring::{FullPolicy, RingConsumer};
 use crate::daemon::rows::{EstimateRow, GyroRow, Output};
@@ -162,9 +163,9 @@ fn run(
             wake_output();
         }
     };
-    let mut step_hist = StepHistogram::default();
+    let mut step_hist = LogHistogram::default();
     // The step times of the current board second, for the health p99.
-    let mut window_hist = StepHistogram::default();
+    let mut window_hist = LogHistogram::default();
     let mut next_visual: Vec<f64> = rings.iter().map(|_| f64::NEG_INFINITY).collect();
     // Board and host time of each source's latest sample (a fit's time stamp).
     let mut last_time: Vec<(f64, u64)> = rings.iter().map(|_| (0.0, 0)).collect();
@@ -220,7 +221,7 @@ fn run(
                     }
                     if let Some(h) = &settings.health {
                         publish_health(h, &processors, &window_hist, output_drops, retunes, &banks);
-                        window_hist = StepHistogram::default();
+                        window_hist = LogHistogram::default();
                     }
                 }
                 if let Some(s) = step.sample {
@@ -298,6 +299,10 @@ fn run(
                     );
                 }
             }
+        }
+        if let Some(p) = &settings.ros2 {
+            // One wake-up of the publisher per pass (`outputs::ros2`'s module doc).
+            p.wake();
         }
         for (src, id) in identifiers.iter_mut().enumerate() {
             if let Some(mut r) = id.as_mut().and_then(Identifier::poll) {
@@ -445,7 +450,7 @@ fn send_fit(
 fn publish_health(
     h: &FilterHealth,
     processors: &[Processor],
-    window: &StepHistogram,
+    window: &LogHistogram,
     output_drops: u64,
     retunes: u64,
     banks: &[BankState],
@@ -599,57 +604,6 @@ fn build_bank(
     Ok(bank)
 }
 
-/// Log-bucketed histogram of step times (no allocation per sample).
-struct StepHistogram {
-    buckets: [u64; 160],
-    n: u64,
-}
-
-impl Default for StepHistogram {
-    fn default() -> Self {
-        StepHistogram {
-            buckets: [0; 160],
-            n: 0,
-        }
-    }
-}
-
-impl StepHistogram {
-    fn record(&mut self, ns: u64) {
-        // 4 buckets per octave.
-        let b = if ns < 4 {
-            ns as usize
-        } else {
-            let lz = 63 - ns.leading_zeros() as usize;
-            let frac = ((ns >> (lz - 2)) & 3) as usize;
-            (lz * 4 + frac).min(159)
-        };
-        self.buckets[b] += 1;
-        self.n += 1;
-    }
-
-    /// Upper edge of the bucket holding quantile `q`, ns.
-    fn quantile(&self, q: f64) -> u64 {
-        if self.n == 0 {
-            return 0;
-        }
-        let target = (q * self.n as f64).ceil() as u64;
-        let mut seen = 0;
-        for (b, c) in self.buckets.iter().enumerate() {
-            seen += c;
-            if seen >= target {
-                if b < 4 {
-                    return b as u64;
-                }
-                let lz = b / 4;
-                let frac = (b % 4) as u64;
-                return (1u64 << lz) + ((frac + 1) << (lz - 2));
-            }
-        }
-        u64::MAX
-    }
-}
-
 fn apply_scheduling(s: &FilterSettings) {
     #[allow(unsafe_code)]
     if let Some(cpu) = s.cpu {
@@ -727,23 +681,6 @@ impl FilterThreadRaw {
         })
     }
 }
-#[cfg(test)]
-mod tests {
-    use super::StepHistogram;
-
-    #[test]
-    fn histogram_quantiles_bound_the_samples() {
-        let mut h = StepHistogram::default();
-        for ns in 1..=1000u64 {
-            h.record(ns * 100);
-        }
-        let p50 = h.quantile(0.5);
-        let p99 = h.quantile(0.99);
-        assert!((50_000..=64_000).contains(&p50), "{p50}");
-        assert!((99_000..=128_000).contains(&p99), "{p99}");
-    }
-}
-
 #[cfg(test)]
 mod config_tests {
     use super::*;

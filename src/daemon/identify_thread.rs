@@ -12,6 +12,9 @@
 //! bandwidth solves, ~0.15 s for the stacked filter of 8 gyros), so the filter thread
 //! only hands its state over to them ([`EstimatorBank::adopt`]).
 //!
+//! The fitting thread lowers its own scheduling at start ([`background_scheduling`]): it
+//! would otherwise inherit the filter thread's `SCHED_FIFO` and CPU pin.
+//!
 //! A replay must give the same output every time, so there (`deterministic`) a fit
 //! submitted at board second S is waited for at second S + 1 and applied then, whatever
 //! the speed of the machine; live, it is applied whenever it is ready.
@@ -79,6 +82,7 @@ impl Identifier {
         let worker = std::thread::Builder::new()
             .name("vgyro-identify".into())
             .spawn(move || {
+                background_scheduling(deterministic);
                 for mut job in jrx.iter() {
                     let estimate = job.online.estimate();
                     let retuned = job
@@ -236,6 +240,48 @@ impl Drop for Identifier {
     }
 }
 
+/// Puts the calling fitting thread in the background. It is spawned by the filter
+/// thread and would inherit its scheduling: with `[filter_thread] realtime_priority` a
+/// fit of 16 gyros (hundreds of milliseconds of CPU) ran `SCHED_FIFO` beside the filter
+/// thread and starved the readers and the output thread on a 2-core machine (eight
+/// boards of 16 gyros at 1 kHz: one second in four minutes with a 34 ms p99 lag, in a
+/// fit second; README, "Many boards"). Live, the fit runs `SCHED_IDLE` (only on CPU time
+/// nothing else wants: a fit is due once a period, the live path every millisecond);
+/// a replay, whose filter thread waits for each fit, runs it `SCHED_OTHER`. Either way
+/// its CPU affinity is the process's (the main thread's), not a pinned filter thread's
+/// CPU. Lowering a policy needs no privilege (sched(7)); a refusal is logged and the
+/// fit runs as it is.
+fn background_scheduling(deterministic: bool) {
+    let policy = if deterministic {
+        libc::SCHED_OTHER
+    } else {
+        libc::SCHED_IDLE
+    };
+    let param = libc::sched_param { sched_priority: 0 };
+    #[allow(unsafe_code)]
+    // SAFETY: sched_setscheduler(0, ...) reads `param` and applies to the calling thread.
+    let rc = unsafe { libc::sched_setscheduler(0, policy, &param) };
+    if rc != 0 {
+        tracing::warn!(error = %std::io::Error::last_os_error(), "cannot lower the fitting thread's scheduling");
+    }
+    #[allow(unsafe_code)]
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity fills it with
+    // the main thread's mask (its id is the process id); sched_setaffinity(0, ...)
+    // applies that mask to the calling thread only.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(libc::getpid(), size, &mut set) == 0 {
+            libc::sched_setaffinity(0, size, &set)
+        } else {
+            -1
+        }
+    };
+    if rc != 0 {
+        tracing::warn!(error = %std::io::Error::last_os_error(), "cannot reset the fitting thread's CPU affinity");
+    }
+}
+
 /// The auto Allan deviations of every gyro and axis (tau0 = 1 s), at the cluster sizes
 /// with at least one term.
 fn allan_curves(
@@ -317,5 +363,81 @@ fn fmt_est(e: &crate::estimation::allan::Estimate, unit: f64) -> String {
             format!("{:.4}+-{:.4}", value / unit, sigma / unit)
         }
         crate::estimation::allan::Estimate::UpperBound(b) => format!("<{:.4}", b / unit),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashMap;
+    use std::time::{Duration, Instant};
+
+    /// Each thread of this process named `name`: its id and scheduling policy (field 41
+    /// of /proc/self/task/TID/stat, proc(5)).
+    fn threads_named(name: &str) -> HashMap<u32, i32> {
+        let mut out = HashMap::new();
+        let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+            return out;
+        };
+        for e in dir.flatten() {
+            let Ok(tid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let base = e.path();
+            let comm = std::fs::read_to_string(base.join("comm")).unwrap_or_default();
+            if comm.trim() != name {
+                continue;
+            }
+            let stat = std::fs::read_to_string(base.join("stat")).unwrap_or_default();
+            // The command may hold spaces: the fields after it start past the last ')'.
+            let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+            if let Some(policy) = rest
+                .split_whitespace()
+                .nth(41 - 3)
+                .and_then(|v| v.parse().ok())
+            {
+                out.insert(tid, policy);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_live_fit_runs_in_the_background_whatever_the_filter_thread_runs() {
+        let before = threads_named("vgyro-identify");
+        let seen = std::thread::spawn(move || {
+            // As the filter thread with `realtime_priority` (needs CAP_SYS_NICE: CI runs
+            // as root; without it the inherited policy is SCHED_OTHER and the check
+            // below still holds).
+            let param = libc::sched_param { sched_priority: 1 };
+            #[allow(unsafe_code)]
+            // SAFETY: applies to this test thread only.
+            let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+            let id =
+                Identifier::new(3, OnlineSettings::default(), false, (0, 1)).expect("identifier");
+            let t0 = Instant::now();
+            let mut new = HashMap::new();
+            while t0.elapsed() < Duration::from_secs(5) {
+                new = threads_named("vgyro-identify");
+                new.retain(|tid, _| !before.contains_key(tid));
+                if new.values().any(|&p| p == libc::SCHED_IDLE) {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            drop(id);
+            new
+        })
+        .join()
+        .expect("test thread");
+        let new = seen;
+        assert!(
+            new.values().any(|&p| p == libc::SCHED_IDLE),
+            "no fitting thread went SCHED_IDLE: {new:?}"
+        );
+        assert!(
+            new.values().all(|&p| p != libc::SCHED_FIFO),
+            "a fitting thread kept SCHED_FIFO: {new:?}"
+        );
     }
 }

@@ -11,6 +11,7 @@
 //!   gyro, attitude), built on [`crate::estimation`].
 //! - [`filter_thread`]: the thread itself; [`identify_thread`]: the online
 //!   identification's thread and the filter thread's side of it.
+//! - [`histogram`]: the log-bucketed duration histogram of the step times and lags.
 //! - [`rows`]: what the filter thread emits (and its CSV form); [`output_thread`]: the
 //!   thread that writes rows, per-second log lines and the health line.
 //! - [`capture`]: the raw-byte tee; [`pipeline`]: wires the threads for `run` and
@@ -28,6 +29,7 @@ pub mod estimators;
 pub mod filter_thread;
 pub mod frame;
 pub mod front_end;
+pub mod histogram;
 pub mod identify_thread;
 pub mod notify;
 pub mod output_thread;

@@ -10,6 +10,7 @@
 //! sample cost about 0.8 % of a core at 200 Hz here (bench/soak.py).
 
 use crate::daemon::front_end::SecondStats;
+use crate::daemon::histogram::LogHistogram;
 use crate::daemon::rows::{CsvOut, Output};
 use crate::outputs::mcap::McapOut;
 use crate::outputs::telemetry::{HealthTracker, VisualMsg};
@@ -70,9 +71,13 @@ pub struct SinkSummary {
     pub last_second: Option<SecondStats>,
     /// Mean of the plain average over the whole run, rad/s.
     pub average_mean: [f64; 3],
-    /// Latency from host receive to the sample leaving the filter thread (its UDP
-    /// datagram sent), p99, microseconds.
+    /// Latency from host receive (the read of the port) to the sample leaving the filter
+    /// thread (its UDP datagram sent) over every row of the run, microseconds: p99 and
+    /// p99.9 (upper edges of [`LogHistogram`] buckets: at most 12.5 % high) and the
+    /// largest (exact).
     pub latency_us_p99: f64,
+    pub latency_us_p999: f64,
+    pub latency_us_max: f64,
     /// Why the CSV output stopped early (a full disk: logged once; the rows before it
     /// stay in the file, the thread goes on with the log and health lines).
     pub csv_error: Option<String>,
@@ -89,9 +94,6 @@ pub struct SinkSummary {
 
 /// Longest sleep of the output thread without a wake-up from the filter.
 pub const IDLE_MAX: Duration = Duration::from_millis(200);
-
-/// Most latency samples kept for the run summary's p99.
-const LATENCY_SAMPLES: usize = 1 << 16;
 
 /// Spawns the output thread.
 pub fn spawn(
@@ -132,10 +134,8 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
     let mut s = SinkSummary::default();
     let mut sum = [0.0f64; 3];
     let mut n_avg = 0u64;
-    // Latency samples (one in 64 rows), at most LATENCY_SAMPLES of the latest: a daemon
-    // that runs for months must not grow this.
-    let mut lat: Vec<u64> = Vec::new();
-    let mut lat_n = 0usize;
+    // Every row's lag, in fixed memory (a daemon that runs for months must not grow this).
+    let mut lat = Box::<LogHistogram>::default();
     // Per-second mean of the fused rate and the latest attitude, for the log line.
     let mut fused_sum = [0.0f64; 3];
     let mut fused_n = 0u32;
@@ -193,15 +193,7 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
                     }
                     n_avg += 1;
                 }
-                if s.rows % 64 == 0 {
-                    let v = r.emitted_ns.saturating_sub(r.host_ns);
-                    if lat.len() < LATENCY_SAMPLES {
-                        lat.push(v);
-                    } else {
-                        lat[lat_n % LATENCY_SAMPLES] = v;
-                    }
-                    lat_n += 1;
-                }
+                lat.record(r.emitted_ns.saturating_sub(r.host_ns));
                 if let Some(w) = csv.as_mut() {
                     if let Err(e) = w.write(&r) {
                         csv_failed(&mut csv, &mut s, e);
@@ -290,10 +282,10 @@ fn run(rx: Receiver<Output>, settings: SinkSettings) -> std::io::Result<SinkSumm
     if n_avg > 0 {
         s.average_mean = sum.map(|v| v / n_avg as f64);
     }
-    if !lat.is_empty() {
-        lat.sort_unstable();
-        let i = ((lat.len() as f64 * 0.99).ceil() as usize).clamp(1, lat.len()) - 1;
-        s.latency_us_p99 = lat[i] as f64 / 1e3;
+    if lat.n > 0 {
+        s.latency_us_p99 = lat.quantile(0.99) as f64 / 1e3;
+        s.latency_us_p999 = lat.quantile(0.999) as f64 / 1e3;
+        s.latency_us_max = lat.max as f64 / 1e3;
     }
     Ok(s)
 }

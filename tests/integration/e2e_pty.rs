@@ -111,16 +111,28 @@ fn u(v: &serde_json::Value, path: &[&str]) -> u64 {
     x.as_u64().unwrap_or_else(|| panic!("{path:?} in {v}"))
 }
 
-#[test]
-fn simulator_to_daemon_through_a_pty() {
-    let dir = common::tmpdir("e2e", "plain");
+/// The simulated board for 4 s on a pty, the daemon reading it for 2.5 s with
+/// `serial_extra` added to its `[[serial]]` table: the run summary, the log, the CSV.
+fn board_and_daemon(tag: &str, serial_extra: &str) -> (serde_json::Value, String, PathBuf) {
+    let dir = common::tmpdir("e2e", tag);
     let link = dir.join("board");
     let cfg = write_config(&dir, &link);
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        "reconnect_max_ms = 200\n",
+        &format!("reconnect_max_ms = 200\n{serial_extra}"),
+    );
+    std::fs::write(&cfg, text).unwrap();
     let mut board = start_board(&cfg, &link, 4.0, &[]);
     let csv = dir.join("out.csv");
     let (s, stderr) = run_daemon(&cfg, 2.5, &csv);
     let _ = board.kill();
     let _ = board.wait();
+    (s, stderr, csv)
+}
+
+#[test]
+fn simulator_to_daemon_through_a_pty() {
+    let (s, stderr, csv) = board_and_daemon("plain", "");
     let frames = u(&s, &["sources", "0", "frames"]);
     let rows = u(&s, &["output", "rows"]);
     // 2.5 s at 200 Hz, plus the samples buffered in the pty before the daemon opened it.
@@ -139,6 +151,24 @@ fn simulator_to_daemon_through_a_pty() {
             assert!(x.abs() < 0.05, "{line}");
         }
     }
+}
+
+#[test]
+fn batched_reads_carry_several_frames_and_lose_none() {
+    let (s, stderr, _) = board_and_daemon("batched", "min_read_interval_ms = 20\n");
+    let frames = u(&s, &["sources", "0", "frames"]);
+    let reads = u(&s, &["sources", "0", "reads"]);
+    let rows = u(&s, &["output", "rows"]);
+    assert!((400..=700).contains(&rows), "rows {rows}\n{stderr}");
+    assert_eq!(u(&s, &["sources", "0", "seq_gaps"]), 0, "{stderr}");
+    assert_eq!(u(&s, &["sources", "0", "crc_errors"]), 0, "{stderr}");
+    assert_eq!(u(&s, &["filter", "ring_drops", "0"]), 0);
+    // 20 ms between reads of a 200 Hz board: about four frames a read (at most 1 + 2.5 s
+    // / 20 ms = 126 reads; a loaded machine only batches more).
+    assert!(
+        reads > 0 && reads <= 1 + 2500 / 20 && frames >= 3 * reads,
+        "frames {frames} in {reads} reads\n{stderr}"
+    );
 }
 
 #[test]

@@ -18,6 +18,9 @@ pub type DecoderStats = Stats;
 #[derive(Debug, Default)]
 pub struct SourceCounters {
     pub bytes: AtomicU64,
+    /// Chunks handed to the decoder (reads of the port or of the file): frames per read
+    /// shows the batching on wake-up (`[[serial]] min_read_interval_ms`).
+    pub reads: AtomicU64,
     pub frames: AtomicU64,
     pub decode_errors: AtomicU64,
     pub crc_errors: AtomicU64,
@@ -37,6 +40,7 @@ pub struct SourceCounters {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct CountersSnapshot {
     pub bytes: u64,
+    pub reads: u64,
     pub frames: u64,
     pub decode_errors: u64,
     pub crc_errors: u64,
@@ -55,6 +59,7 @@ impl SourceCounters {
         let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
         CountersSnapshot {
             bytes: l(&self.bytes),
+            reads: l(&self.reads),
             frames: l(&self.frames),
             decode_errors: l(&self.decode_errors),
             crc_errors: l(&self.crc_errors),
@@ -105,6 +110,7 @@ impl Ingest {
     pub fn push_bytes(&mut self, bytes: &[u8], host_ns: u64) -> Option<u32> {
         let mut last_t_us = None;
         let mut rest = bytes;
+        self.counters.reads.fetch_add(1, Ordering::Relaxed);
         loop {
             let (out, r) = self.decoder.feed(rest);
             rest = r;

@@ -10,6 +10,17 @@
 //! (`reconnect_min_ms` doubling up to `reconnect_max_ms`) until it comes back or the
 //! daemon shuts down; the rest of the daemon keeps running. Prefer stable
 //! `/dev/serial/by-id/...` paths in the config, which survive re-enumeration.
+//!
+//! **Batching on wake-up** (`min_read_interval_ms`, default 0: read as the bytes come).
+//! Every read starts a chain of wake-ups: this task, the filter thread it unparks, the
+//! ROS 2 publisher and the DDS thread behind it. At 200 Hz with every output on, that
+//! chain per frame, not the filtering, is most of the daemon's CPU (README,
+//! "Performance"). With an interval the task sleeps that long after each read, so one
+//! read, and one chain, carries every frame of the interval. The price is latency: a
+//! frame waits up to the interval in the kernel's buffer before it is read, and it is
+//! stamped with the time of the read (so `output_lag_p99_ms`, which starts at the read,
+//! does not show the wait). The interval is bounded at 50 ms: the tty layer buffers 4 KiB
+//! for a reader (`N_TTY_BUF_SIZE`), and 50 ms at 921,600 bit/s is 4,608 bytes.
 
 use crate::config::key::KeyError;
 use crate::daemon::frame::host_now_ns;
@@ -138,7 +149,8 @@ pub async fn read_port(cfg: SerialConfig, shutdown: Shutdown, sink: &mut (dyn By
                 logged_open_error = false;
                 backoff = Duration::from_millis(cfg.reconnect_min_ms);
                 sink.connected();
-                match read_connection(&afd, &shutdown, sink).await {
+                let interval = Duration::from_millis(cfg.min_read_interval_ms);
+                match read_connection(&afd, &shutdown, sink, interval).await {
                     Ended::Shutdown => return,
                     Ended::Lost(why) => {
                         sink.disconnected();
@@ -163,10 +175,13 @@ pub async fn read_port(cfg: SerialConfig, shutdown: Shutdown, sink: &mut (dyn By
     }
 }
 
+/// Reads one open port until it is lost or shutdown is requested; with a non-zero
+/// `interval`, sleeps that long after each read (see the module doc).
 async fn read_connection(
     afd: &AsyncFd<File>,
     shutdown: &Shutdown,
     sink: &mut (dyn ByteSink + Send),
+    interval: Duration,
 ) -> Ended {
     let mut buf = vec![0u8; 64 * 1024];
     loop {
@@ -179,7 +194,15 @@ async fn read_connection(
                 };
                 match guard.try_io(|inner| { let mut f: &File = inner.get_ref(); f.read(&mut buf) }) {
                     Ok(Ok(0)) => return Ended::Lost("end of file (device gone)".into()),
-                    Ok(Ok(n)) => sink.bytes(&buf[..n], host_now_ns()),
+                    Ok(Ok(n)) => {
+                        sink.bytes(&buf[..n], host_now_ns());
+                        if !interval.is_zero() {
+                            tokio::select! {
+                                _ = shutdown.requested() => return Ended::Shutdown,
+                                _ = tokio::time::sleep(interval) => {}
+                            }
+                        }
+                    }
                     Ok(Err(e)) if e.kind() == std::io::ErrorKind::Interrupted => {}
                     Ok(Err(e)) => return Ended::Lost(e.to_string()),
                     Err(_would_block) => {}
@@ -209,6 +232,8 @@ pub struct SerialRaw {
     reconnect_min_ms: u64,
     #[serde(default = "default_backoff_max")]
     reconnect_max_ms: u64,
+    #[serde(default)]
+    min_read_interval_ms: u64,
 }
 
 fn default_baud() -> u32 {
@@ -232,6 +257,9 @@ fn default_backoff_min() -> u64 {
 fn default_backoff_max() -> u64 {
     5_000
 }
+
+/// Largest `min_read_interval_ms` (see the module doc).
+pub const MAX_READ_INTERVAL_MS: u64 = 50;
 
 /// Serial parity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -260,6 +288,8 @@ pub struct SerialConfig {
     pub flow_control: FlowControl,
     pub reconnect_min_ms: u64,
     pub reconnect_max_ms: u64,
+    /// Sleep after each read, ms (0: read as the bytes come; see the module doc).
+    pub min_read_interval_ms: u64,
 }
 
 impl SerialConfig {
@@ -274,6 +304,7 @@ impl SerialConfig {
             flow_control: FlowControl::None,
             reconnect_min_ms: default_backoff_min(),
             reconnect_max_ms: default_backoff_max(),
+            min_read_interval_ms: 0,
         }
     }
 }
@@ -332,6 +363,15 @@ impl SerialRaw {
                 ),
             ));
         }
+        if self.min_read_interval_ms > MAX_READ_INTERVAL_MS {
+            return Err(KeyError::new(
+                key("min_read_interval_ms"),
+                format!(
+                    "{} ms is more than {MAX_READ_INTERVAL_MS} ms (the tty layer buffers 4 KiB)",
+                    self.min_read_interval_ms
+                ),
+            ));
+        }
         Ok(SerialConfig {
             port: self.port.clone(),
             baud: self.baud,
@@ -341,6 +381,7 @@ impl SerialRaw {
             flow_control,
             reconnect_min_ms: self.reconnect_min_ms,
             reconnect_max_ms: self.reconnect_max_ms,
+            min_read_interval_ms: self.min_read_interval_ms,
         })
     }
 }

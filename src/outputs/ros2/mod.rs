@@ -13,6 +13,13 @@
 //! instead). Topic names follow the ROS 2 DDS mapping (`rt` before the ROS name, types as
 //! `pkg::msg::dds_::Name_`, ROS 2 design article "Topic and Service name mapping to DDS").
 //! QoS by default is the sensor-data profile: best effort, keep last 5, volatile.
+//!
+//! Wake-ups: a push does not wake the publisher. The filter thread wakes it once at the
+//! end of each pass over its rings ([`Ros2Producer::wake`]), or after [`WAKE_EVERY`]
+//! samples of one pass, so a read that carried several frames (`[[serial]]
+//! min_read_interval_ms`, or a busy moment) costs the publisher one wake-up, not one per
+//! frame; the price is the rest of that pass (microseconds per sample). A replay's full
+//! queue wakes it before waiting for room.
 
 pub mod config;
 #[cfg(feature = "ros2")]
@@ -23,8 +30,15 @@ pub use config::{Reliability, Ros2ConfigRaw, Ros2Settings};
 use crate::daemon::ring::FullPolicy;
 use crate::daemon::rows::{EstimateRow, GyroRow};
 use crossbeam_channel::{Receiver, Sender, TrySendError};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
+
+/// Samples pushed in one pass of the filter thread before it wakes the publisher anyway.
+pub const WAKE_EVERY: usize = 32;
+
+/// Longest sleep of the publisher without a wake-up (a safety net; the health period
+/// bounds it too).
+pub const PARK_MAX: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// One sample for the publisher.
 #[derive(Clone, Copy, Debug)]
@@ -39,22 +53,60 @@ pub struct Ros2Producer {
     tx: Sender<Ros2Sample>,
     dropped: Arc<AtomicU64>,
     policy: FullPolicy,
+    /// The publisher thread, once it runs.
+    consumer: Arc<OnceLock<std::thread::Thread>>,
+    /// Samples pushed since the last wake-up.
+    pending: AtomicUsize,
 }
 
 impl Ros2Producer {
     /// Queues a sample: dropped and counted when the queue is full (live), or waits for
     /// room (replay). A publisher that has ended takes nothing: that is counted too.
+    /// The publisher is woken after [`WAKE_EVERY`] pushes, or by [`Self::wake`].
     pub fn push(&self, s: Ros2Sample) {
-        let lost = match self.policy {
-            FullPolicy::Drop => match self.tx.try_send(s) {
-                Ok(()) => false,
-                Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => true,
+        let lost = match self.tx.try_send(s) {
+            Ok(()) => false,
+            Err(TrySendError::Disconnected(_)) => true,
+            Err(TrySendError::Full(s)) => match self.policy {
+                FullPolicy::Drop => true,
+                FullPolicy::Wait => {
+                    self.unpark();
+                    self.tx.send(s).is_err()
+                }
             },
-            FullPolicy::Wait => self.tx.send(s).is_err(),
         };
         if lost {
             self.dropped.fetch_add(1, Ordering::Relaxed);
+        } else if self.pending.fetch_add(1, Ordering::Relaxed) + 1 >= WAKE_EVERY {
+            self.wake();
         }
+    }
+
+    /// Wakes the publisher if anything was pushed since it was last woken (the filter
+    /// thread calls it at the end of each pass).
+    pub fn wake(&self) {
+        if self.pending.swap(0, Ordering::Relaxed) > 0 {
+            self.unpark();
+        }
+    }
+
+    fn unpark(&self) {
+        if let Some(t) = self.consumer.get() {
+            t.unpark();
+        }
+    }
+}
+
+impl Drop for Ros2Producer {
+    /// The publisher sees the queue close (and publishes what is left) at once.
+    fn drop(&mut self) {
+        // Closes the queue first (the fields would drop after this body, so the publisher
+        // could wake, still see a sender, and sleep on), then wakes the publisher.
+        drop(std::mem::replace(
+            &mut self.tx,
+            crossbeam_channel::bounded(0).0,
+        ));
+        self.unpark();
     }
 }
 
@@ -63,19 +115,36 @@ impl Ros2Producer {
 pub struct Ros2Consumer {
     rx: Receiver<Ros2Sample>,
     dropped: Arc<AtomicU64>,
+    consumer: Arc<OnceLock<std::thread::Thread>>,
+}
+
+#[cfg_attr(not(feature = "ros2"), allow(dead_code))]
+impl Ros2Consumer {
+    /// Registers the calling thread as the one [`Ros2Producer::wake`] unparks. Call it
+    /// before the first drain of the queue (a push before it is found by that drain).
+    fn register(&self) {
+        let _ = self.consumer.set(std::thread::current());
+    }
 }
 
 /// The queue between the filter thread and the publisher.
 pub fn ros2_queue(capacity: usize, policy: FullPolicy) -> (Ros2Producer, Ros2Consumer) {
     let (tx, rx) = crossbeam_channel::bounded(capacity.max(1));
     let dropped = Arc::new(AtomicU64::new(0));
+    let consumer = Arc::new(OnceLock::new());
     (
         Ros2Producer {
             tx,
             dropped: dropped.clone(),
             policy,
+            consumer: consumer.clone(),
+            pending: AtomicUsize::new(0),
         },
-        Ros2Consumer { rx, dropped },
+        Ros2Consumer {
+            rx,
+            dropped,
+            consumer,
+        },
     )
 }
 
@@ -140,7 +209,15 @@ mod tests {
     #[test]
     fn a_full_live_queue_drops_and_counts() {
         let (p, c) = ros2_queue(16, FullPolicy::Drop);
-        let s = Ros2Sample {
+        for _ in 0..20 {
+            p.push(sample());
+        }
+        assert_eq!(c.rx.len(), 16);
+        assert_eq!(c.dropped.load(Ordering::Relaxed), 4);
+    }
+
+    fn sample() -> Ros2Sample {
+        Ros2Sample {
             row: crate::daemon::rows::EstimateRow {
                 source: 0,
                 t_s: 0.0,
@@ -155,12 +232,80 @@ mod tests {
                 emitted_ns: 0,
             },
             gyros: GyroRow::default(),
-        };
-        for _ in 0..20 {
-            p.push(s);
         }
-        assert_eq!(c.rx.len(), 16);
-        assert_eq!(c.dropped.load(Ordering::Relaxed), 4);
+    }
+
+    /// A publisher stand-in: drains the queue, sleeping up to 10 s between wake-ups,
+    /// until it closes; returns the samples taken, and when (after `t0`) each wake-up
+    /// first found something.
+    fn consumer(c: Ros2Consumer) -> std::thread::JoinHandle<(usize, Vec<std::time::Duration>)> {
+        let (ready_tx, ready_rx) = crossbeam_channel::bounded(1);
+        let h = std::thread::spawn(move || {
+            c.register();
+            let _ = ready_tx.send(std::time::Instant::now());
+            let t0 = std::time::Instant::now();
+            let (mut n, mut woken) = (0, Vec::new());
+            loop {
+                let mut first = true;
+                loop {
+                    match c.rx.try_recv() {
+                        Ok(_) => {
+                            n += 1;
+                            if first {
+                                woken.push(t0.elapsed());
+                                first = false;
+                            }
+                        }
+                        Err(crossbeam_channel::TryRecvError::Empty) => break,
+                        Err(crossbeam_channel::TryRecvError::Disconnected) => return (n, woken),
+                    }
+                }
+                std::thread::park_timeout(std::time::Duration::from_secs(10));
+            }
+        });
+        ready_rx.recv().expect("consumer started");
+        h
+    }
+
+    #[test]
+    fn the_publisher_is_woken_per_pass_and_at_the_close_not_left_asleep() {
+        let (p, c) = ros2_queue(1024, FullPolicy::Drop);
+        let h = consumer(c);
+        let t0 = std::time::Instant::now();
+        // A pass of three samples, then its wake-up.
+        for _ in 0..3 {
+            p.push(sample());
+        }
+        p.wake();
+        // WAKE_EVERY samples of one pass wake it without the end of the pass.
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        for _ in 0..WAKE_EVERY {
+            p.push(sample());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        drop(p);
+        let (n, woken) = h.join().expect("consumer");
+        let waited = t0.elapsed();
+        assert_eq!(n, 3 + WAKE_EVERY);
+        assert_eq!(woken.len(), 2, "{woken:?}");
+        // Each wake-up came at once, not at the 10 s park timeout; so did the close.
+        assert!(waited < std::time::Duration::from_secs(5), "{waited:?}");
+    }
+
+    #[test]
+    fn a_full_replay_queue_wakes_the_publisher_before_waiting() {
+        let (p, c) = ros2_queue(4, FullPolicy::Wait);
+        let h = consumer(c);
+        let t0 = std::time::Instant::now();
+        // Never woken by a pass: only a full queue wakes it (then it drains, and parks
+        // again for up to 10 s).
+        for _ in 0..40 {
+            p.push(sample());
+        }
+        drop(p);
+        let (n, _) = h.join().expect("consumer");
+        assert_eq!(n, 40);
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5));
     }
 
     #[cfg(not(feature = "ros2"))]

@@ -13,7 +13,7 @@
 use super::{Reliability, Ros2Consumer, Ros2Context, Ros2Sample, Ros2Settings, Ros2Summary};
 use crate::outputs::ros2_msgs::{self as msgs, HealthExtra, MsgType, StampClock};
 use crate::outputs::telemetry::HealthTracker;
-use crossbeam_channel::RecvTimeoutError;
+use crossbeam_channel::TryRecvError;
 use rustdds::bytes::Bytes;
 use rustdds::no_key::{DataWriter, SerializerAdapter};
 use rustdds::{
@@ -198,26 +198,35 @@ fn run(mut d: Dds, health_writer: Writer, ctx: Ros2Context, queue: Ros2Consumer)
         msgs::diagnostic_array(&mut d.buf, &snap, &extra, stamp, &d.settings.frame_id);
         Dds::write(&mut d.summary, &d.buf, &health_writer);
     };
-    loop {
-        let wait = next_health.saturating_duration_since(Instant::now());
-        match queue.rx.recv_timeout(wait) {
-            Ok(s) => {
-                if let Err(e) = publish(&mut d, &mut boards, &s) {
-                    tracing::error!(error = %e, "ROS 2 publisher stopped; the daemon goes on without it");
-                    break;
+    // Woken by the filter thread once per pass, not per sample (see the module doc).
+    queue.register();
+    'run: loop {
+        loop {
+            match queue.rx.try_recv() {
+                Ok(s) => {
+                    if let Err(e) = publish(&mut d, &mut boards, &s) {
+                        tracing::error!(error = %e, "ROS 2 publisher stopped; the daemon goes on without it");
+                        break 'run;
+                    }
+                    attitude_estimating = s.row.est.att.q.iter().all(|v| v.is_finite());
+                    tracker.record_lag(
+                        crate::daemon::frame::host_now_ns().saturating_sub(s.row.host_ns),
+                    );
                 }
-                attitude_estimating = s.row.est.att.q.iter().all(|v| v.is_finite());
-                tracker
-                    .record_lag(crate::daemon::frame::host_now_ns().saturating_sub(s.row.host_ns));
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => break 'run,
             }
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
         }
         let now = Instant::now();
         if now >= next_health {
             health(&mut d, &mut tracker, attitude_estimating);
             next_health = (next_health + period).max(now);
         }
+        std::thread::park_timeout(
+            next_health
+                .saturating_duration_since(Instant::now())
+                .min(super::PARK_MAX),
+        );
     }
     health(&mut d, &mut tracker, attitude_estimating);
     // What is left in the queue after a stop is lost, and counted.

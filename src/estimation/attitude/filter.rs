@@ -107,16 +107,39 @@ pub(super) fn symmetrized(p: &Mat6) -> Mat6 {
     (p + p.transpose()) * 0.5
 }
 
-/// `Phi` of one prediction with corrected rate `u` (rad/s) over `dt` (s).
+/// The two blocks of `Phi = [[A, G], [0, I]]` of one prediction with corrected rate `u`
+/// (rad/s) over `dt` (s), whose rotation `dq = exp(u dt)` the caller has: `A = R(dq)'`,
+/// `G = -J_r(u dt) dt`.
+pub(super) fn transition_blocks(u: &Vec3, dt: f64, dq: &Quat) -> (Matrix3<f64>, Matrix3<f64>) {
+    let a = math::na_mat(&math::transpose(&math::to_dcm(dq)));
+    let g = math::na_mat(&right_jacobian(&math::scale(u, dt))) * -dt;
+    (a, g)
+}
+
+/// `Phi` of one prediction with corrected rate `u` (rad/s) over `dt` (s), dense (the
+/// Jacobian tests; the filter propagates by blocks, [`propagated_covariance`]).
+#[cfg(test)]
 pub(super) fn transition(u: &Vec3, dt: f64) -> Mat6 {
-    let phi = math::scale(u, dt);
-    let a = math::transpose(&math::to_dcm(&math::qexp(&phi)));
-    let j = right_jacobian(&phi);
+    let (a, g) = transition_blocks(u, dt, &math::qexp(&math::scale(u, dt)));
     let mut f = Mat6::identity();
-    f.fixed_view_mut::<3, 3>(0, 0).copy_from(&math::na_mat(&a));
-    f.fixed_view_mut::<3, 3>(0, 3)
-        .copy_from(&(math::na_mat(&j) * -dt));
+    f.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
+    f.fixed_view_mut::<3, 3>(0, 3).copy_from(&g);
     f
+}
+
+/// `Phi P Phi'` for `Phi = [[A, G], [0, I]]`, by blocks: with `X = A Ptt + G Pbt` and
+/// `Y = A Ptb + G Pbb`, the result is `[[X A' + Y G', Y], [Y', Pbb]]`. Six 3x3 products
+/// (162 multiplications) in place of two 6x6 ones (432); the bias block is untouched.
+/// Equal to the dense product up to rounding (`jacobian_tests.rs`).
+pub(super) fn propagated_covariance(p: &Mat6, a: &Matrix3<f64>, g: &Matrix3<f64>) -> Mat6 {
+    let x = a * p.fixed_view::<3, 3>(0, 0) + g * p.fixed_view::<3, 3>(3, 0);
+    let y = a * p.fixed_view::<3, 3>(0, 3) + g * p.fixed_view::<3, 3>(3, 3);
+    let mut out = *p;
+    out.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(x * a.transpose() + y * g.transpose()));
+    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&y);
+    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&y.transpose());
+    out
 }
 
 impl AttitudeFilter {
@@ -333,8 +356,8 @@ impl AttitudeFilter {
         if let Some(q) = math::qnormalize(&math::qmul(&self.q, &dq)) {
             self.q = q;
         }
-        let f = transition(&u, dt);
-        let mut p = f * self.p * f.transpose();
+        let (a, g) = transition_blocks(&u, dt, &dq);
+        let mut p = propagated_covariance(&self.p, &a, &g);
         let (n2, k2) = (self.d.n2, self.d.k2);
         let (qtt, qtb, qbb) = (
             n2 * dt + k2 * dt * dt * dt / 3.0,

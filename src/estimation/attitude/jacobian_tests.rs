@@ -1,8 +1,8 @@
 //! Numerical Jacobians (central differences, step 1e-6) of the filter's linear models
 //! against the nonlinear functions they linearise.
 
-use super::filter::{right_jacobian, transition};
-use super::update::{heading_h, heading_innovation, vector_h};
+use super::filter::{propagated_covariance, right_jacobian, transition, transition_blocks, Mat6};
+use super::update::{heading_h, heading_innovation, joseph, vector_h};
 use crate::estimation::math::{self, Quat, Vec3};
 
 const EPS: f64 = 1e-6;
@@ -63,6 +63,63 @@ fn transition_matches_the_finite_difference_of_the_propagation() {
         .map(|(i, j)| (f[(i, j)] - (f64::from(u8::from(i == j)) - s[i][j] * 0.1)).abs())
         .fold(0.0, f64::max);
     assert!(worst > 1e-3, "{worst}");
+}
+
+#[test]
+fn block_propagation_equals_the_dense_product() {
+    let b_hat = [0.01, -0.02, 0.005];
+    for (omega, dt) in [([0.3, -1.2, 2.5], 0.1), ([0.01, 0.02, -0.03], 0.005)] {
+        let u = math::sub(&omega, &b_hat);
+        // A dense covariance: L L' + I with L's entries spread over [-1, 1].
+        let l = Mat6::from_fn(|i, j| ((i * 7 + j * 3 + 1) as f64 * 0.37).sin());
+        let p = l * l.transpose() + Mat6::identity();
+        let f = transition(&u, dt);
+        let dense = f * p * f.transpose();
+        let (a, g) = transition_blocks(&u, dt, &math::qexp(&math::scale(&u, dt)));
+        let blocks = propagated_covariance(&p, &a, &g);
+        let scale = dense.amax();
+        assert!(
+            (dense - blocks).amax() <= 1e-14 * scale,
+            "{dense} vs {blocks}"
+        );
+    }
+}
+
+#[test]
+fn block_joseph_equals_the_dense_form() {
+    use nalgebra::SMatrix;
+    let l = Mat6::from_fn(|i, j| ((i * 5 + j * 11 + 2) as f64 * 0.29).cos());
+    let p = l * l.transpose() + Mat6::identity() * 0.1;
+    let dense = |h: &SMatrix<f64, 3, 6>, k: &SMatrix<f64, 6, 3>, r: &SMatrix<f64, 3, 3>| {
+        let a = Mat6::identity() - k * h;
+        a * p * a.transpose() + k * r * k.transpose()
+    };
+    // A vector model (M = 3) and, in its first row, a scalar one (M = 1).
+    let h = vector_h(&[0.3, -0.2, 9.7]);
+    let h_na = SMatrix::<f64, 3, 6>::from_fn(|i, j| h[i][j]);
+    let ht = h_na.fixed_view::<3, 3>(0, 0).into_owned();
+    let k = SMatrix::<f64, 6, 3>::from_fn(|i, j| 0.01 * ((i + 2 * j) as f64).sin());
+    let r = SMatrix::<f64, 3, 3>::identity() * 0.04;
+    let want = dense(&h_na, &k, &r);
+    let got = joseph(&p, &k, &ht, &r);
+    assert!(
+        (want - got).amax() <= 1e-13 * want.amax(),
+        "{want} vs {got}"
+    );
+    let k1 = k.fixed_view::<6, 1>(0, 0).into_owned();
+    let h1 = h_na.fixed_view::<1, 6>(0, 0).into_owned();
+    let a = Mat6::identity() - k1 * h1;
+    let want = a * p * a.transpose() + k1 * 0.04 * k1.transpose();
+    let got = joseph(
+        &p,
+        &k1,
+        &ht.fixed_view::<1, 3>(0, 0).into_owned(),
+        &SMatrix::<f64, 1, 1>::new(0.04),
+    );
+    assert!(
+        (want - got).amax() <= 1e-13 * want.amax(),
+        "{want} vs {got}"
+    );
 }
 
 #[test]

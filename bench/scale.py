@@ -160,8 +160,10 @@ def daemon_toml(n, rate, ports, d, outputs, udp_port, serve_port, domain, rt_pri
               f"serve_port = {serve_port}\n\n")
     if "mcap" in outputs:
         t += f"[mcap]\npath = \"{os.path.join(d, 'scale.mcap')}\"\n\n"
-    if "ros2" in outputs:
-        t += f"[ros2]\ndomain_id = {domain}\ninterfaces = [\"127.0.0.1\"]\n\n"
+    if "ros2" in outputs or "ros2imu" in outputs:
+        t += f"[ros2]\ndomain_id = {domain}\ninterfaces = [\"127.0.0.1\"]\n"
+        # ros2imu: the Imu topic only, no gyro<i> topics.
+        t += "raw_gyros = false\n\n" if "ros2imu" in outputs else "\n"
     return t
 
 
@@ -325,7 +327,9 @@ def main():
     ap.add_argument("--seconds", type=float, default=30.0, help="measured seconds per config")
     ap.add_argument("--warmup-s", type=float, default=10.0)
     ap.add_argument("--tick-ms", type=float, default=2.0, help="pacing period of the pty writer")
-    ap.add_argument("--outputs", default="csv,udp,rerun,mcap,ros2")
+    ap.add_argument("--outputs", default="csv,udp,rerun,mcap,ros2",
+                    help="comma-separated: csv, udp, rerun, mcap, ros2 (ros2imu: ROS 2 "
+                    "with raw_gyros = false)")
     ap.add_argument("--realtime-priority", type=int, default=0,
                     help="run the filter thread SCHED_FIFO at this priority (needs root or "
                     "CAP_SYS_NICE; [filter_thread] realtime_priority)")

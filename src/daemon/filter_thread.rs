@@ -37,9 +37,11 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-/// Longest park of the filter thread when its rings are empty (bounds a missed wake-up
-/// and how long a SIGHUP reload waits while no data comes).
-pub const IDLE: Duration = Duration::from_millis(20);
+/// Longest park of the filter thread when its rings are empty (bounds how long a SIGHUP
+/// reload waits while no data comes; a push, and a producer's end, unpark it at once).
+/// Each wake-up costs about 75 us of CPU on the 2-core test VM: at 20 ms this timeout
+/// alone was 0.37 % of a core in an idle daemon (README, "Many boards").
+pub const IDLE: Duration = Duration::from_millis(100);
 
 /// Filter thread settings.
 #[derive(Debug)]

@@ -30,6 +30,19 @@ pub struct RingProducer {
     dropped: Arc<AtomicU64>,
 }
 
+impl Drop for RingProducer {
+    /// Abandons the ring, then wakes the consumer, so the filter thread sees the end at
+    /// once instead of at its next idle timeout (the fields would drop after this body:
+    /// the consumer could wake, still see the ring held, and sleep on).
+    fn drop(&mut self) {
+        let (stand_in, _) = rtrb::RingBuffer::new(1);
+        drop(std::mem::replace(&mut self.inner, stand_in));
+        if let Some(t) = &self.consumer_thread {
+            t.unpark();
+        }
+    }
+}
+
 /// Consumer side of one source's ring.
 pub struct RingConsumer {
     inner: rtrb::Consumer<RxFrame>,
@@ -206,6 +219,25 @@ mod tests {
         drop(p);
         let got = consumer.join().unwrap();
         assert_eq!(got, (0..200).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_producer_s_end_wakes_the_parked_consumer_at_once() {
+        let (mut p, c) = ring(4, FullPolicy::Drop);
+        let (tx, rx) = crossbeam_channel::bounded(1);
+        let consumer = std::thread::spawn(move || {
+            let _ = tx.send(std::thread::current());
+            let t0 = std::time::Instant::now();
+            // As the filter thread: sleep until woken (10 s here, far past its timeout).
+            while !c.is_finished() && t0.elapsed() < std::time::Duration::from_secs(30) {
+                std::thread::park_timeout(std::time::Duration::from_secs(10));
+            }
+            t0.elapsed()
+        });
+        p.set_consumer_thread(rx.recv().unwrap());
+        drop(p);
+        let waited = consumer.join().unwrap();
+        assert!(waited < std::time::Duration::from_secs(5), "{waited:?}");
     }
 
     #[test]

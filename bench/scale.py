@@ -226,9 +226,10 @@ def measure(a, n, rate, boards, root):
     stop = mp.Event()
     behind = [mp.Value("q", 0) for _ in range(boards)]
     start_at = time.monotonic() + 0.2
+    # --idle: the ports stay open and silent (what the daemon costs with no data).
     pacers = [mp.Process(target=pace, args=(masters[b], frames[b], rate, a.tick_ms * 1e-3,
                                             stop, behind[b], start_at), daemon=True)
-              for b in range(boards)]
+              for b in range(boards)] if not a.idle else []
     received = mp.Value("q", 0)
     drainer = mp.Process(target=drain, args=(udp, stop, received), daemon=True)
     for p in pacers + [drainer]:
@@ -271,7 +272,7 @@ def measure(a, n, rate, boards, root):
             h = parse_health(line)
             if h:
                 health.append(h)
-    samples = rate * boards * el
+    samples = (0 if a.idle else rate) * boards * el
     try:
         out = json.load(open(summary_path)).get("output", {})
     except (OSError, ValueError):
@@ -285,8 +286,9 @@ def measure(a, n, rate, boards, root):
     drops = {k: int(last.get(k, 0) - first.get(k, 0)) for k in ("ring_drops", "output_drops",
                                                                  "viewer_drops")}
     row = dict(n=n, rate_hz=rate, boards=boards, seconds=round(el, 1),
-               samples_per_s=rate * boards, cpu_pct=round(100.0 * cpu / el, 2),
-               cpu_us_per_sample=round(cpu / samples * 1e6, 2), rss_mib=round(rss, 1),
+               samples_per_s=0 if a.idle else rate * boards, cpu_pct=round(100.0 * cpu / el, 2),
+               cpu_us_per_sample=round(cpu / samples * 1e6, 2) if samples else None,
+               rss_mib=round(rss, 1),
                hwm_mib=round(hwm, 1), harness_cpu_pct=round(100.0 * (h1 - h0) / el, 1),
                lag_p99_ms_worst=round(max(lag), 3) if lag else None,
                lag_p99_ms_median=round(sorted(lag)[len(lag) // 2], 3) if lag else None,
@@ -336,6 +338,9 @@ def main():
     ap.add_argument("--read-interval-ms", type=int, default=0,
                     help="[[serial]] min_read_interval_ms of every port (batching on "
                     "wake-up; 0 = read as the bytes come)")
+    ap.add_argument("--idle", action="store_true",
+                    help="open the ports but send nothing: the daemon's cost with no data "
+                    "(its own timers)")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 unless every run exited cleanly, logged its health every "
                     "second and delivered its datagrams (CI's brief run)")

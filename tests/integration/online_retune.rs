@@ -179,7 +179,16 @@ fn one_hour_static_identifies_arw_rrw_and_correlations() {
                 est.tau_long_s
             );
             assert!((rn - RHO_N).abs() < 0.1, "rho_n[{i}{j}] = {rn}");
-            assert!((rb - RHO_B).abs() < 0.1, "rho_b[{i}{j}] = {rb}");
+            // rho_b: within three of its own sigmas, and that sigma small enough to mean
+            // something. (A fixed 0.1 held while the pair design dropped the flicker
+            // column on this flicker-free board; with the column kept whenever the
+            // models hold a flicker term, resolved or not, the sigma is 0.07-0.09.)
+            let sb = est.rho_b_sigma[i * N + j];
+            assert!(sb < 0.15, "rho_b[{i}{j}] sigma {sb}");
+            assert!(
+                (rb - RHO_B).abs() < 3.0 * sb,
+                "rho_b[{i}{j}] = {rb} +- {sb}"
+            );
             // The raw Allan correlation at tau = 1 s sees the white noise only.
             for a in 0..3 {
                 assert!((est.corr_short[a][i * N + j] - RHO_N).abs() < 0.1);
@@ -524,26 +533,124 @@ fn uniform_chol(rho: f64) -> [[f64; N]; N] {
 
 /// The flicker model of the Monte Carlo: the simulator's sum of Gauss-Markov processes
 /// (`vgyro::sim::FlickerBank`, equal variances `B^2 D / pi`), here with four processes per
-/// decade of correlation time from 3 s to 3e5 s, so that no process is faster than the
-/// 1 s means (sampling a faster one would add white noise the 1 s mean averages out) and
-/// the floor is flat between about 30 s and 3e4 s (checked in `mc_flicker_floor_is_flat`).
+/// decade of correlation time from 0.1 s to 3e5 s, so that the floor is flat (as that of
+/// 1/f noise is) between about 1 s and 3e4 s (checked in `mc_flicker_floor_is_flat`).
+/// Each 1 Hz value is the exact mean of every process over its second
+/// ([`GmMeanStep`]), so a process faster than the mean is averaged as a real 1 s mean
+/// averages it. (Until stop 24 the bank started at 3 s and `mc_run` took each process's
+/// point value: the floor then fell below `2 ln2 / pi B^2` under 30 s, a flicker the
+/// estimator's model, pure 1/f noise, does not describe; the estimator subtracted the
+/// full floor at 1-10 s and read the ARW and rho_n of the flicker-dominated gyro 1-3
+/// sigma off.)
 fn mc_flicker_bank() -> vgyro::sim::FlickerBank {
     let per_decade = 4.0;
     let d = std::f64::consts::LN_10 / per_decade;
     vgyro::sim::FlickerBank {
-        tau_min_s: 30.0,
+        tau_min_s: 1.0,
         tau_max_s: 3.0e4,
-        corr_times_s: (0..=20)
-            .map(|j| 3.0 * 10f64.powf(j as f64 / per_decade))
+        corr_times_s: (0..=26)
+            .map(|j| 0.1 * 10f64.powf(j as f64 / per_decade))
             .collect(),
         var_per_b2: d / std::f64::consts::PI,
+    }
+}
+
+/// One second of a Gauss-Markov process `dx = -x / T dt + sqrt(2 s2 / T) dW` with its
+/// mean over that second: given `x(k)`, the pair `(x(k + 1), mean)` is Gaussian with mean
+/// `(phi x, T (1 - phi) x)`, `phi = exp(-1 / T)`, and the covariance below (the two
+/// Ito integrals of `exp(-(1 - u) / T)` and `T (1 - exp(-(1 - u) / T))`), drawn by its
+/// Cholesky factor `[[a, 0], [c, e]]` per unit `s`.
+#[derive(Clone, Copy)]
+struct GmMeanStep {
+    phi: f64,
+    mean_gain: f64,
+    a: f64,
+    c: f64,
+    e: f64,
+}
+
+impl GmMeanStep {
+    fn new(t: f64) -> Self {
+        let u = 1.0 / t;
+        let phi = (-u).exp();
+        let q = 2.0 / t;
+        let vxx = 1.0 - phi * phi;
+        // Series in u where the closed forms cancel (slow processes).
+        let (vii, vxi) = if u < 0.05 {
+            (
+                q * (1.0 / 3.0 - u / 4.0 + 7.0 * u * u / 60.0),
+                q * (0.5 - u / 2.0 + 7.0 * u * u / 24.0),
+            )
+        } else {
+            (
+                q * t * t * (1.0 - 2.0 * t * (1.0 - phi) + 0.5 * t * vxx),
+                q * t * (t * (1.0 - phi) - 0.5 * t * vxx),
+            )
+        };
+        let a = vxx.sqrt();
+        let c = vxi / a;
+        let e = (vii - c * c).max(0.0).sqrt();
+        Self {
+            phi,
+            mean_gain: t * (1.0 - phi),
+            a,
+            c,
+            e,
+        }
+    }
+}
+
+#[test]
+fn gm_mean_step_matches_the_process_allan_variance() {
+    // The 1 s means of a simulated bank against the closed-form AVAR of continuous means
+    // (`FlickerBank::model_adev`), at tau 1, 4, 16 s; 2e5 s of one process per decade.
+    use vgyro::sim::rng::Stream;
+    let bank = vgyro::sim::FlickerBank {
+        tau_min_s: 1.0,
+        tau_max_s: 100.0,
+        corr_times_s: vec![0.1, 1.0, 10.0, 100.0],
+        var_per_b2: 1.0,
+    };
+    let steps: Vec<GmMeanStep> = bank
+        .corr_times_s
+        .iter()
+        .map(|&t| GmMeanStep::new(t))
+        .collect();
+    let mut rng = Stream::new(7, 1);
+    let mut x: Vec<f64> = steps.iter().map(|_| rng.normal()).collect();
+    let y: Vec<f64> = (0..200_000)
+        .map(|_| {
+            let mut m = 0.0;
+            for (xi, st) in x.iter_mut().zip(&steps) {
+                let (z1, z2) = (rng.normal(), rng.normal());
+                m += st.mean_gain * *xi + st.c * z1 + st.e * z2;
+                *xi = st.phi * *xi + st.a * z1;
+            }
+            m
+        })
+        .collect();
+    for m in [1usize, 4, 16] {
+        let means: Vec<f64> = y
+            .chunks_exact(m)
+            .map(|c| c.iter().sum::<f64>() / m as f64)
+            .collect();
+        let avar = means.windows(2).map(|w| (w[1] - w[0]).powi(2)).sum::<f64>()
+            / (2.0 * (means.len() - 1) as f64);
+        let model = bank.model_adev(1.0, m as f64).powi(2);
+        let r = avar / model;
+        assert!(
+            (r - 1.0).abs() < 0.05,
+            "tau {m}: simulated / model AVAR {r}"
+        );
     }
 }
 
 #[test]
 fn mc_flicker_floor_is_flat() {
     let bank = mc_flicker_bank();
-    for tau in [30.0, 100.0, 300.0, 1000.0, 3000.0, 1.0e4, 3.0e4] {
+    for tau in [
+        1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 1.0e4, 3.0e4,
+    ] {
         let r = bank.model_adev(1.0, tau)
             / (2.0 * std::f64::consts::LN_2 / std::f64::consts::PI).sqrt();
         assert!((r - 1.0).abs() < 0.06, "tau {tau}: floor ratio {r}");
@@ -568,7 +675,11 @@ fn mc_run(
     let n_si = MC_SCALE.map(|f| f * g.arw * DEG_PER_SQRT_H);
     let k_si = MC_SCALE.map(|f| f * g.rrw * DEG_PER_H_PER_SQRT_H);
     let nt = bank.corr_times_s.len();
-    let phis: Vec<f64> = bank.corr_times_s.iter().map(|t| (-1.0 / t).exp()).collect();
+    let steps: Vec<GmMeanStep> = bank
+        .corr_times_s
+        .iter()
+        .map(|&t| GmMeanStep::new(t))
+        .collect();
     // State per (process, gyro, axis); started stationary.
     let mut gm = vec![[[0.0; 3]; N]; nt];
     let mut rw = [[0.0; 3]; N];
@@ -593,17 +704,21 @@ fn mc_run(
             for i in 0..N {
                 means[i][a] = n_si[i] * w[i] + rw[i][a];
             }
-            for (p, phi) in gm.iter_mut().zip(&phis) {
-                let d = draw(&mut rng, &lb);
-                let s = gm_std * (1.0 - phi * phi).sqrt();
+            for (p, st) in gm.iter_mut().zip(&steps) {
+                let (d1, d2) = (draw(&mut rng, &lb), draw(&mut rng, &lb));
                 for i in 0..N {
-                    means[i][a] += MC_SCALE[i] * p[i][a];
-                    p[i][a] = phi * p[i][a] + s * d[i];
+                    let x = p[i][a];
+                    let mean = st.mean_gain * x + gm_std * (st.c * d1[i] + st.e * d2[i]);
+                    means[i][a] += MC_SCALE[i] * mean;
+                    p[i][a] = st.phi * x + gm_std * st.a * d1[i];
                 }
             }
-            let d = draw(&mut rng, &lb);
+            // The random walk's mean over the second: W(k) + K (z1 / 2 + z2 / sqrt(12)),
+            // W(k + 1) = W(k) + K z1.
+            let (d1, d2) = (draw(&mut rng, &lb), draw(&mut rng, &lb));
             for i in 0..N {
-                rw[i][a] += k_si[i] * d[i];
+                means[i][a] += k_si[i] * (0.5 * d1[i] + d2[i] / 12f64.sqrt());
+                rw[i][a] += k_si[i] * d1[i];
             }
         }
         push(&mut online, &(means, g0, [1e-3; 3]));
@@ -619,6 +734,9 @@ struct Coverage {
     outside_3sigma: usize,
     bounds: usize,
     bound_below_truth: usize,
+    /// Sum and sum of squares of the signed z = (value - truth) / sigma of the measured.
+    z_sum: f64,
+    z_sq: f64,
 }
 
 impl Coverage {
@@ -626,7 +744,10 @@ impl Coverage {
         match *e {
             Estimate::Estimate { value, sigma } => {
                 self.measured += 1;
-                let z = (value - truth).abs() / sigma;
+                let zs = (value - truth) / sigma;
+                self.z_sum += zs;
+                self.z_sq += zs * zs;
+                let z = zs.abs();
                 self.covered += usize::from(z <= 1.0);
                 self.outside_3sigma += usize::from(z > 3.0);
             }
@@ -649,39 +770,21 @@ impl Coverage {
 }
 
 /// Cells (gyro family, run length s, term) where the calibration criteria of issue 18
-/// item 3 are NOT met yet (measured with this test; the issue note has the table): the
-/// 68 % interval covers the truth too rarely (ARW and rho_n of the flicker-dominated gyro
-/// at 40 min and 2 h, a bias of the read-off; RRW of the RRW-dominated gyro, 0.29-0.50,
-/// sigma too small; rho_n of the RRW-dominated gyro at 40 min and 2 h) or too often (BI at
-/// 10 min, rho_b at 40 min); BI is "measured" wrongly in 27 % of the 10 min RRW-dominated
-/// runs; RRW is "measured" with the truth beyond 3 sigma in 8 % / 3.3 % of the 10 / 40 min
-/// flicker-dominated runs. Every other cell must meet the criteria.
+/// item 3 are NOT met (measured with this test, 100 seeds; docs/eval/RESULTS.md has the
+/// table). Both 10 min cells are terms resolved only at the edge of the span (BI of the
+/// flicker-dominated gyro from about 30 s, RRW of the RRW-dominated one from 62 s, the
+/// longest usable tau being 66 s): "measured" there means the estimate came out above
+/// twice its sigma, so the measured runs are the high ones (BI: coverage 0.76-0.81, mean
+/// z +0.7; RRW: 3-10 runs measured, none covered). The flicker-dominated ARW at 40 min
+/// covers 0.59 on seeds 0-99 and 0.64 on seeds 1000-1099 (rms z 1.07): at the edge of
+/// the band by about the Monte Carlo's own spread. Every other cell must meet the
+/// criteria.
 const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[
     ("flicker-dominated", 600, "BI"),
-    ("flicker-dominated", 600, "RRW"),
-    ("flicker-dominated", 600, "rho_n"),
     ("flicker-dominated", 2400, "ARW"),
-    ("flicker-dominated", 2400, "RRW"),
-    ("flicker-dominated", 2400, "rho_n"),
-    ("flicker-dominated", 7200, "ARW"),
-    ("flicker-dominated", 7200, "rho_n"),
     ("RRW-dominated", 600, "RRW"),
-    ("RRW-dominated", 600, "BI"),
-    ("RRW-dominated", 2400, "RRW"),
-    ("RRW-dominated", 2400, "BI"),
-    ("RRW-dominated", 2400, "rho_n"),
-    ("RRW-dominated", 2400, "rho_b"),
-    ("RRW-dominated", 7200, "RRW"),
-    ("RRW-dominated", 7200, "rho_n"),
 ];
 
-/// Issue 18 item 3: 50 seeds x {10 min, 40 min, 2 h} x {flicker-, RRW-dominated}, N = 3,
-/// the estimator core on generated 1 Hz means (about 20 s in release). Per cell and term
-/// reported as measured in at least 10 gyro-runs: the 68 % interval covers the truth in
-/// 60-76 % of them; RRW "measured" with the truth outside 3 sigma in under 2 %; and in
-/// every cell an upper bound falls below the truth in at most 2 % (a bound may lower a
-/// filter parameter, so a bound below the truth would be harmful). Cells in
-/// `MC_KNOWN_SHORT` are printed, not asserted.
 /// Coverage of every term over `seeds` runs of `secs` s of family `g`.
 fn mc_cell(g: &McGyro, secs: usize, seeds: u64) -> [Coverage; 5] {
     let mut cov: [Coverage; 5] = Default::default();
@@ -721,11 +824,13 @@ fn mc_check(
     for (name, c) in MC_TERMS.iter().zip(cov) {
         let is_known = known.contains(&(g.name, secs, *name));
         println!(
-            "{} {secs} s {name}: measured {} covered {:.2} beyond 3 sigma {} bounds {} \
-             bound below truth {}{}",
+            "{} {secs} s {name}: measured {} covered {:.2} mean z {:+.2} rms z {:.2} \
+             beyond 3 sigma {} bounds {} bound below truth {}{}",
             g.name,
             c.measured,
             c.rate(),
+            c.z_sum / c.measured.max(1) as f64,
+            (c.z_sq / c.measured.max(1) as f64).sqrt(),
             c.outside_3sigma,
             c.bounds,
             c.bound_below_truth,
@@ -752,9 +857,9 @@ fn mc_check(
     failures
 }
 
-/// Issue 18 item 3: 50 seeds x {10 min, 40 min, 2 h} x {flicker-, RRW-dominated}, N = 3
-/// unequal gyros (`MC_SCALE`), the estimator core on generated 1 Hz means (about a
-/// minute in release). Per cell and term reported as measured in at least 10 gyro-runs:
+/// Issue 18 item 3: 100 seeds x {10 min, 40 min, 2 h} x {flicker-, RRW-dominated}, N = 3
+/// unequal gyros (`MC_SCALE`), the estimator core on generated 1 Hz means (about 40 s
+/// in release; 50 seeds were too few: a cell's coverage spreads by about 0.04). Per cell and term reported as measured in at least 10 gyro-runs:
 /// the 68 % interval covers the truth in 60-76 % of them; RRW "measured" with the truth
 /// outside 3 sigma in under 2 %; and in every cell an upper bound falls below the truth
 /// in at most 2 % (a bound may lower a filter parameter, so a bound below the truth
@@ -765,22 +870,22 @@ fn mc_identification_coverage() {
     let mut failures = Vec::new();
     for g in [FLICKER, RRWDOM] {
         for secs in [600usize, 2400, 7200] {
-            let cov = mc_cell(&g, secs, 50);
+            let cov = mc_cell(&g, secs, 100);
             failures.extend(mc_check(&g, secs, &cov, MC_KNOWN_SHORT));
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// The 8 h size of the Monte Carlo, run once for docs/eval/RESULTS.md (about 3 min):
+/// The 8 h size of the Monte Carlo, run once for docs/eval/RESULTS.md (about a minute):
 /// `cargo test --release --test online_retune mc_identification_coverage_8h -- --ignored
 /// --nocapture`. Prints the cells; asserts only that no bound falls below the truth.
 #[test]
-#[ignore = "eval size: 50 runs of 8 h per family"]
+#[ignore = "eval size: 100 runs of 8 h per family"]
 fn mc_identification_coverage_8h() {
     let mut failures = Vec::new();
     for g in [FLICKER, RRWDOM] {
-        let cov = mc_cell(&g, 8 * 3600, 50);
+        let cov = mc_cell(&g, 8 * 3600, 100);
         let all: Vec<(&str, usize, &str)> =
             MC_TERMS.iter().map(|t| (g.name, 8 * 3600, *t)).collect();
         failures.extend(mc_check(&g, 8 * 3600, &cov, &all));
@@ -863,11 +968,11 @@ fn mc_retuned_filter_is_not_worse_at_the_configured_bandwidth() {
             );
         }
     }
-    // The white part holds (worst 1.00001 when this was written). The drift part of the
-    // criterion is NOT met yet: while the step-bounded retunes walk K and rho_b towards
-    // the data, the drift intensity of single runs reached 2.7x (RRW-dominated, 40 min) and
-    // 2.8x (flicker-dominated, 40 min and 2 h) the start-up design's (means 1.35x and
-    // 1.06x); printed above, not asserted.
+    // The white part holds (worst 1.0000 on 2026-12-24). The drift part of the criterion
+    // is NOT met yet: while the step-bounded retunes walk K and rho_b towards the data,
+    // the drift intensity of single runs reached 3.8x (RRW-dominated, 40 min) and 2.0x
+    // (flicker-dominated, 2 h) the start-up design's (means 1.44x and 1.05x); printed
+    // above, not asserted.
     assert!(worst.0 <= 1.05, "worst white-variance ratio {}", worst.0);
     println!("worst drift-intensity ratio {:.3} (not asserted)", worst.1);
 }

@@ -14,24 +14,44 @@
 //!
 //! 1. Start from the terms the fit gives a positive coefficient; refit only those by
 //!    weighted least squares (model weights `Var(AVAR) = 2 AVAR^2 / edf`); a term that
-//!    comes out negative leaves the set, and the refit repeats.
+//!    comes out negative leaves the model, and the refit repeats. Every term left is in
+//!    the model whether it is resolved or not: an unresolved term is a nuisance whose
+//!    fitted share is still subtracted from the others' read-offs (dropping it would
+//!    hand its share to its neighbours: a flicker floor half the ARW/RRW crossover's AVAR
+//!    read as 1 sigma more RRW, a cross flicker as a lower rho_n).
 //! 2. Read-off (IEEE Std 952-1997 Annex C; El-Sheimy, Hou and Niu, IEEE Trans. Instrum.
 //!    Meas. 57(1), 2008): among the Allan points where the term has at least half of the
 //!    model AVAR (its contribution exceeds all the others') and at least 9 independent
-//!    clusters (relative ADEV error `1 / sqrt(2 (M - 1))` <= 25 %), take the one whose
-//!    relative error `sqrt(2 / edf) / share` is smallest (edf: NIST SP 1065 for the term's
-//!    alpha, summed over runs and pooled axes). There the coefficient is `(AVAR - others) /
-//!    basis`, standard error `AVAR_model sqrt(2 / edf) / basis`.
-//! 3. The term is *measured* when that coefficient exceeds twice its standard error;
-//!    otherwise the least resolved term leaves the set and the loop repeats from 1.
-//! 4. A term outside the set is an *upper bound*: the smallest, over the points, of the
-//!    95 % upper confidence limit of the AVAR divided by the term's basis (no other term
-//!    is subtracted, so a misfit cannot push the bound below the data).
+//!    clusters (relative ADEV error `1 / sqrt(2 (M - 1))` <= 25 %), take the one where
+//!    the coefficient `(AVAR - others) / basis` has the smallest relative standard error.
+//!    That error adds in quadrature the point's own, `AVAR_model sqrt(2 / edf)` (edf:
+//!    NIST SP 1065 for the dominant term's alpha, summed over runs and pooled axes), and
+//!    that of every subtracted term (first-order propagation, GUM, JCGM 100:2008 5.1):
+//!    a term of the model by its own standard error at its best point, dominant or not
+//!    (a first pass without propagation; at most the coefficient itself), a term outside
+//!    the model (its coefficient came out negative) by its bound (step 4) over
+//!    `sqrt(3)`, the standard deviation of a value anywhere between zero and the bound
+//!    (its best point's standard error instead, tried, let flicker be "measured" in 10
+//!    min of the RRW-dominated gyro again). This is what keeps flicker from being "measured" in 10 min of an
+//!    RRW-dominated gyro: the RRW it cannot be told from is subtracted with its error.
+//! 3. The term is *measured* when that coefficient exceeds twice its standard error.
+//! 4. Otherwise it is an *upper bound*: the smallest, over the points, of the 95 % upper
+//!    confidence limit of the AVAR divided by the term's basis (no other term is
+//!    subtracted, so a misfit cannot push the bound below the data).
 //!
-//! Correlations follow their terms: rho_n (rho_b) is reported only when N (K) is measured
-//! for both gyros, with the larger of the pair fit's sigma and Fisher's `(1 - rho^2) /
-//! sqrt(n)` at the point where the term dominates both curves (`n` from its edf and share
-//! as in step 2); otherwise 0 with an infinite sigma. The retune ([`super::retune`]) moves
+//! Correlations follow their terms: the pair's design has the flicker column whenever
+//! both gyros' models hold flicker (resolved or not, as in step 1); rho_n (rho_b) is
+//! reported only when N (K) is measured for both gyros, otherwise 0 with an infinite
+//! sigma. rho_n is read off at one Allan point, as the auto terms are: at the point where
+//! white noise dominates both auto curves most clearly (tau = 1 s in practice), the
+//! correlation of the three white parts `AVAR - others` (auto: the models' flicker and
+//! RRW; cross: the pair fit's). rho_b is the pair fit's `b_ij / sqrt(b_ii b_jj)`. Each sigma
+//! is the larger of the pair fit's and Fisher's `(1 - rho^2) / sqrt(n)` at that point (`n`
+//! from its edf and share as in step 2), the latter with the subtracted terms' errors
+//! added in quadrature as in step 2 (cross: the pair fit's standard deviations; auto:
+//! the first pass's, `rho / 2` of each relative error). The single point replaced the fit
+//! ratio for rho_n because the fit's error at 2 h and more was 20 % above its sigma
+//! (coverage 0.55-0.59), the point's is not. The retune ([`super::retune`]) moves
 //! a scale parameter to a measured value, lowers it to a bound that is below it, never
 //! raises it to a bound, and moves a correlation only when its sigma is small enough.
 //! How well this is calibrated, and where it is not yet: `tests/integration/online_retune.rs`,
@@ -47,12 +67,11 @@
 //! a_ij = rho_n N_i N_j,  b_ij = rho_b K_i K_j
 //! ```
 //!
-//! (the flicker column only when both gyros show a bias-instability estimate). It is fitted
+//! (the flicker column when both gyros' models hold flicker). It is fitted
 //! by weighted least squares with `Var(AVAR_ij) = (AVAR_ii AVAR_jj + AVAR_ij^2) / edf`
-//! (Wishart, model values), and `rho_n = a / (N_i N_j)`, `rho_b = b / (K_i K_j)` with the
-//! pooled auto-fit coefficients; their sigmas ignore the (much smaller) uncertainty of N
-//! and K, and are optimistic for rho_b (the overlapping points are strongly correlated;
-//! over seeds the spread of rho_b from 1 h is ~3x the reported sigma). A pair whose K is not measured gets `rho_b = 0`, sigma infinite. At 1 Hz the white
+//! (Wishart, model values), the same design and weights applied to the two auto curves,
+//! and `rho_b = b_ij / sqrt(b_ii b_jj)`. A pair whose K is not measured gets `rho_b = 0`,
+//! sigma infinite. At 1 Hz the white
 //! part of the 1 s means has the same correlation as the raw samples (averaging is linear),
 //! so rho_n is identifiable from 1 Hz data; the raw Allan correlation at the shortest and
 //! longest usable tau are reported too, per axis.
@@ -232,27 +251,46 @@ fn term_avar(c: &[f64; 5], t: usize, tau: f64) -> f64 {
     model_terms(c, tau)[TERMS[t].0]
 }
 
+/// The basis of term `t` (0 N, 1 B, 2 K) at `tau`: its AVAR per unit coefficient.
+fn term_basis(t: usize, tau: f64) -> f64 {
+    [1.0 / tau, TWO_LN2_OVER_PI, tau / 3.0][t]
+}
+
 /// Read-off of term `t` at its most informative Allan point (module doc, "Measured or
-/// bound"): among the points where the model `c` gives the term at least `MIN_SHARE` of
-/// the AVAR, the one with the smallest model relative error `sqrt(2 / edf) / share`; there
-/// the coefficient is `(AVAR - others) / basis` with standard error
-/// `model AVAR sqrt(2 / edf) / basis`. `None` when no point has the term dominant.
-fn read_off(pts: &[Point], c: &[f64; 5], t: usize) -> Option<(f64, f64)> {
+/// bound"): among the points where the model `c` gives the term at least `min_share` of
+/// the AVAR, the one where the coefficient `(AVAR - others) / basis` has the smallest
+/// relative standard error. That error is the point's own, `model AVAR sqrt(2 / edf)`,
+/// and the subtracted terms', `other_sd[o]` (a standard deviation of coefficient `o`)
+/// times its basis, added in quadrature. `None` when no point has the term dominant.
+fn read_off(
+    pts: &[Point],
+    c: &[f64; 5],
+    t: usize,
+    other_sd: &[f64; 3],
+    min_share: f64,
+) -> Option<(f64, f64)> {
     let basis = |tau: f64| [1.0 / tau, TWO_LN2_OVER_PI, tau / 3.0][t];
-    let best = pts
-        .iter()
+    pts.iter()
         .filter_map(|p| {
             let total: f64 = model_terms(c, p.tau).iter().sum();
             let share = term_avar(c, t, p.tau) / total;
             let edf = p.edf[dominant(c, p.tau)];
-            (share >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS)
-                .then(|| ((2.0 / edf).sqrt() / share, p, total, edf))
+            if !(share >= min_share && share > 0.0 && edf > 0.0 && p.clusters >= MIN_CLUSTERS) {
+                return None;
+            }
+            let own = total * total * 2.0 / edf;
+            let subtracted: f64 = (0..3)
+                .filter(|&o| o != t)
+                .map(|o| (other_sd[o] * term_basis(o, p.tau)).powi(2))
+                .sum();
+            let others = total - term_avar(c, t, p.tau);
+            let b = basis(p.tau);
+            let coef = (p.avar - others) / b;
+            let sigma = (own + subtracted).sqrt() / b;
+            Some((sigma / term_avar(c, t, p.tau) * b, coef, sigma))
         })
-        .min_by(|a, b| a.0.total_cmp(&b.0))?;
-    let (_, p, total, edf) = best;
-    let others = total - term_avar(c, t, p.tau);
-    let b = basis(p.tau);
-    Some(((p.avar - others) / b, total * (2.0 / edf).sqrt() / b))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, coef, sigma)| (coef, sigma))
 }
 
 /// Weighted least squares of the terms in `set` (bits of 0 N, 1 B, 2 K) with weights from
@@ -321,68 +359,62 @@ fn upper_bound(pts: &[Point], c: &[f64; 5], t: usize) -> f64 {
 }
 
 /// The measured-or-bound rule of the module doc on one curve: N, B, K and the
-/// coefficients (Q and R zero) of the refit on the measured terms, with the relative
-/// standard error of each measured coefficient (infinity for a bound).
+/// coefficients (Q and R zero) of the refit on the model's terms (resolved or not), and
+/// the standard deviation of each coefficient as a subtracted term (step 2).
 fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3]) {
     let mut set: u8 = (0..3)
         .filter(|&t| fit.coeffs[TERMS[t].0] > 0.0)
         .fold(0, |s, t| s | (1 << t));
-    let mut c = fit.coeffs;
-    let mut rel = [f64::INFINITY; 3];
-    let mut ro: [Option<(f64, f64)>; 3] = [None; 3];
-    loop {
-        let next = match refit(pts, &c, set) {
-            Ok(next) => next,
+    let c = loop {
+        match refit(pts, &fit.coeffs, set) {
+            Ok(next) => break next,
             // A negative coefficient: that term is not in the data.
-            Err(Some(t)) => {
-                set &= !(1 << t);
-                continue;
-            }
+            Err(Some(t)) => set &= !(1 << t),
             // Singular: keep the shortest-tau term only, or nothing.
             Err(None) => match (0..3).find(|t| set & (1 << t) != 0) {
-                Some(t) if set != 1 << t => {
-                    set = 1 << t;
-                    continue;
-                }
-                _ => {
-                    set = 0;
-                    break;
-                }
+                Some(t) if set != 1 << t => set = 1 << t,
+                _ => break [0.0; 5],
             },
-        };
-        c = next;
-        ro = [0, 1, 2].map(|t| {
+        }
+    };
+    // Every term of the model stays in it, resolved or not: an unresolved term is a
+    // nuisance whose fitted share is still subtracted from the others' read-offs.
+    // First each term's own standard error at its best point, dominant or not (at most
+    // the coefficient itself); then the read-offs with those errors propagated.
+    let pass = |other_sd: &[f64; 3], min_share: f64| {
+        [0, 1, 2].map(|t| {
             if set & (1 << t) != 0 {
-                read_off(pts, &c, t)
+                read_off(pts, &c, t, other_sd, min_share)
             } else {
                 None
             }
-        });
-        rel = ro.map(|r| match r {
-            Some((v, s)) if v > 0.0 => s / v,
-            _ => f64::INFINITY,
-        });
-        // The least resolved term of the set, if any fails the rule.
-        let worst = (0..3)
-            .filter(|&t| set & (1 << t) != 0 && (rel[t] >= MAX_REL_SIGMA || rel[t].is_nan()))
-            .max_by(|&a, &b| rel[a].total_cmp(&rel[b]));
-        match worst {
-            Some(t) => set &= !(1 << t),
-            None => break,
-        }
-    }
-    if set == 0 {
-        c = [0.0; 5];
-    }
-    let est = |t: usize| -> Estimate {
-        if let (true, Some((coef, _))) = (set & (1 << t) != 0, ro[t]) {
-            let value = coef.sqrt();
-            Estimate::Estimate {
-                value,
-                sigma: 0.5 * rel[t] * value,
-            }
+        })
+    };
+    let own = pass(&[0.0; 3], 0.0);
+    let sd = [0, 1, 2].map(|t| {
+        let coef = c[TERMS[t].0];
+        if set & (1 << t) == 0 {
+            // Outside the model: anywhere between 0 and its bound (uniform).
+            upper_bound(pts, &c, t).powi(2) / 3f64.sqrt()
         } else {
-            Estimate::UpperBound(upper_bound(pts, &c, t))
+            own[t].map_or(coef, |(_, s)| s.min(coef))
+        }
+    });
+    let ro = pass(&sd, MIN_SHARE);
+    let rel = ro.map(|r| match r {
+        Some((v, s)) if v > 0.0 && s / v < MAX_REL_SIGMA => s / v,
+        _ => f64::INFINITY,
+    });
+    let est = |t: usize| -> Estimate {
+        match ro[t] {
+            Some((coef, _)) if rel[t].is_finite() => {
+                let value = coef.sqrt();
+                Estimate::Estimate {
+                    value,
+                    sigma: 0.5 * rel[t] * value,
+                }
+            }
+            _ => Estimate::UpperBound(upper_bound(pts, &c, t)),
         }
     };
     let terms = TermEstimates {
@@ -390,21 +422,21 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3])
         bias_instability: est(1),
         rrw: est(2),
     };
-    (terms, c, rel)
+    (terms, c, sd)
 }
 
 /// The five-term fit, then the rule: the fit's terms and coefficients replaced by the
 /// resolved ones (what the pair fits and the retune see).
 fn fit_resolved(pts: &[Point], level: f64) -> Option<(NoiseFit, [f64; 3])> {
     let mut fit = fit_auto(pts, level)?;
-    let (terms, c, rel) = resolve(pts, &fit);
+    let (terms, c, sd) = resolve(pts, &fit);
     fit.params.n = terms.arw;
     fit.params.b = terms.bias_instability;
     fit.params.k = terms.rrw;
     fit.params.q = Estimate::UpperBound(fit.params.q.value());
     fit.params.r = Estimate::UpperBound(fit.params.r.value());
     fit.coeffs = c;
-    Some((fit, rel))
+    Some((fit, sd))
 }
 
 /// Weighted LS of `y = X beta` for up to three columns; returns (beta, covariance) with
@@ -486,18 +518,35 @@ fn model_avar(fit: &NoiseFit, tau: f64) -> f64 {
     model_terms(&fit.coeffs, tau).iter().sum()
 }
 
+/// A pair's matched fits ([`fit_pair`]).
+struct PairFit {
+    /// The fit sigma of rho_n (infinity when an auto coefficient is not positive; rho_n
+    /// itself is read off at one point, [`white_read_off`]).
+    sn: f64,
+    /// rho_b and its fit sigma.
+    rb: f64,
+    sb: f64,
+    /// Standard deviation of each cross coefficient, design order (white, RRW, flicker;
+    /// flicker 0 when the design has no flicker column).
+    cross_sd: [f64; 3],
+    /// `sqrt(c_i c_j)` of the auto coefficients, white and RRW.
+    den: [f64; 2],
+    /// The cross coefficients, design order.
+    cross: [f64; 3],
+}
+
 /// Matched fits of pair (i, j): the design `[1/tau, tau/3 (, 2ln2/pi)]` with one set of
-/// weights, applied to the auto curves of i and j and to their cross curve. Returns
-/// `(rho_n, sigma, rho_b, sigma)`; a rho is NaN when an auto coefficient is not positive.
+/// weights, applied to the auto curves of i and j and to their cross curve.
 fn fit_pair(
     pii: &[Point],
     pjj: &[Point],
     pij: &[Point],
     fi: &NoiseFit,
     fj: &NoiseFit,
-) -> Option<(f64, f64, f64, f64)> {
-    let flicker = matches!(fi.params.b, Estimate::Estimate { .. })
-        && matches!(fj.params.b, Estimate::Estimate { .. });
+) -> Option<PairFit> {
+    // The flicker column whenever both models hold a flicker term, resolved or not: a
+    // cross flicker left out of the design is split between the other two columns.
+    let flicker = fi.coeffs[2] > 0.0 && fj.coeffs[2] > 0.0;
     let cols = if flicker { 3 } else { 2 };
     let rows = |pts: &[Point]| -> Vec<([f64; 3], f64, f64)> {
         pts.iter()
@@ -533,17 +582,45 @@ fn fit_pair(
         let s = cov[k][k].max(0.0).sqrt() / den;
         (rho, s * (1.0 - rho * rho) / (1.0 + rho * rho).sqrt())
     };
-    let (rn, sn) = ratio(0);
+    let (_, sn) = ratio(0);
     let (rb, sb) = ratio(1);
-    Some((rn, sn, rb, sb))
+    let sd = |k: usize| {
+        if k < cols {
+            cov[k][k].max(0.0).sqrt()
+        } else {
+            0.0
+        }
+    };
+    let den = |k: usize| (bi[k] * bj[k]).max(0.0).sqrt();
+    Some(PairFit {
+        sn,
+        rb,
+        sb,
+        cross_sd: [sd(0), sd(1), sd(2)],
+        den: [den(0), den(1)],
+        cross: [bij[0], bij[1], if flicker { bij[2] } else { 0.0 }],
+    })
 }
 
 /// Read-off standard error of a correlation of term `t` (0 N, 2 K) of gyros i, j: Fisher's
 /// `(1 - rho^2) / sqrt(n)` with `n` the effective sample count `edf` at the point where
-/// the term dominates both auto curves most clearly, discounted by its share (module doc).
-fn pair_sigma(pts: &[Point], fi: &NoiseFit, fj: &NoiseFit, t: usize, rho: f64) -> f64 {
-    let rel = pts
-        .iter()
+/// the term dominates both auto curves, discounted by its share (module doc), and, added
+/// in quadrature, the error of the other cross terms subtracted there (their fit
+/// standard deviations times their basis, over the term's `sqrt(c_i c_j)` basis) and of
+/// the auto curves' subtracted terms (`sd`: [`resolve`]'s standard deviations; `rho / 2`
+/// of each relative error): the point with the smallest total.
+fn pair_sigma(
+    pts: &[Point],
+    (fi, sdi): (&NoiseFit, &[f64; 3]),
+    (fj, sdj): (&NoiseFit, &[f64; 3]),
+    pair: &PairFit,
+    t: usize,
+    rho: f64,
+) -> f64 {
+    // Design columns: white 1 / tau, RRW tau / 3, flicker 2 ln2 / pi.
+    let col = if t == 0 { 0 } else { 1 };
+    let den = pair.den[col];
+    pts.iter()
         .filter_map(|p| {
             let share = |f: &NoiseFit| {
                 let total: f64 = model_terms(&f.coeffs, p.tau).iter().sum();
@@ -552,11 +629,65 @@ fn pair_sigma(pts: &[Point], fi: &NoiseFit, fj: &NoiseFit, t: usize, rho: f64) -
             let s = share(fi).min(share(fj));
             let a = dominant(&fi.coeffs, p.tau).max(dominant(&fj.coeffs, p.tau));
             let edf = p.edf[a];
-            (s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS)
-                .then(|| (2.0 / edf).sqrt() / s)
+            if !(s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS && den > 0.0) {
+                return None;
+            }
+            let fisher = (1.0 - rho * rho) * (2.0 / edf).sqrt() / s / std::f64::consts::SQRT_2;
+            let x = [1.0 / p.tau, p.tau / 3.0, TWO_LN2_OVER_PI];
+            let sub: f64 = (0..3)
+                .filter(|&k| k != col)
+                .map(|k| (pair.cross_sd[k] * x[k]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                / (den * x[col]);
+            // The auto curves' subtracted terms: rho / 2 of each relative error.
+            let auto = |f: &NoiseFit, sd: &[f64; 3]| {
+                let e: f64 = (0..3)
+                    .filter(|&o| o != t)
+                    .map(|o| (sd[o] * term_basis(o, p.tau)).powi(2))
+                    .sum();
+                0.5 * rho * e.sqrt() / term_avar(&f.coeffs, t, p.tau)
+            };
+            Some(fisher.hypot(sub).hypot(auto(fi, sdi)).hypot(auto(fj, sdj)))
         })
-        .fold(f64::INFINITY, f64::min);
-    (1.0 - rho * rho) * rel / std::f64::consts::SQRT_2
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Read-off of rho_n at one Allan point (module doc): at the point where white noise
+/// dominates both auto curves most clearly (the point [`pair_sigma`] picks), the white
+/// parts `AVAR - others` of the two auto curves and of the cross curve (others: the
+/// auto models' flicker and RRW, the cross fit's), and their correlation. `None` when a
+/// white part is not positive or no point qualifies.
+fn white_read_off(
+    pii: &[Point],
+    pjj: &[Point],
+    pij: &[Point],
+    fi: &NoiseFit,
+    fj: &NoiseFit,
+    pair: &PairFit,
+) -> Option<f64> {
+    let best = (0..pij.len())
+        .filter_map(|k| {
+            let p = &pii[k];
+            let share = |f: &NoiseFit| {
+                let total: f64 = model_terms(&f.coeffs, p.tau).iter().sum();
+                term_avar(&f.coeffs, 0, p.tau) / total
+            };
+            let s = share(fi).min(share(fj));
+            let a = dominant(&fi.coeffs, p.tau).max(dominant(&fj.coeffs, p.tau));
+            let edf = p.edf[a];
+            (s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS)
+                .then(|| ((2.0 / edf).sqrt() / s, k))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))?
+        .1;
+    let tau = pij[best].tau;
+    let white = |pts: &[Point], f: &NoiseFit| {
+        pts[best].avar - model_avar(f, tau) + term_avar(&f.coeffs, 0, tau)
+    };
+    let (wi, wj) = (white(pii, fi), white(pjj, fj));
+    let wij = pij[best].avar - pair.cross[1] * tau / 3.0 - pair.cross[2] * TWO_LN2_OVER_PI;
+    (wi > 0.0 && wj > 0.0).then(|| (wij / (wi * wj).sqrt()).clamp(-1.0, 1.0))
 }
 
 fn raw_corr(acc: &SegmentedCovariance, idx: usize, n: usize) -> Vec<f64> {
@@ -592,6 +723,7 @@ pub(crate) fn estimate(
     let all: Vec<&SegmentedCovariance> = accs.iter().collect();
     let mut gyros = Vec::with_capacity(n);
     let mut pooled_pts = Vec::with_capacity(n);
+    let mut pooled_sd = Vec::with_capacity(n);
     for g in 0..n {
         let mut axes = Vec::with_capacity(3);
         for acc in accs {
@@ -599,7 +731,8 @@ pub(crate) fn estimate(
             axes.push(terms_of(&fit_resolved(&pts, level)?.0));
         }
         let pts = curve(&all, &idxs, g, g);
-        let (fit, _) = fit_resolved(&pts, level)?;
+        let (fit, sd) = fit_resolved(&pts, level)?;
+        pooled_sd.push(sd);
         gyros.push(GyroNoise {
             axes: [axes[0], axes[1], axes[2]],
             pooled: terms_of(&fit),
@@ -617,8 +750,7 @@ pub(crate) fn estimate(
         for j in i + 1..n {
             let (fi, fj) = (&gyros[i].fit, &gyros[j].fit);
             let pts = curve(&all, &idxs, i, j);
-            let Some((rn, sn, rb, sb)) = fit_pair(&pooled_pts[i], &pooled_pts[j], &pts, fi, fj)
-            else {
+            let Some(pair) = fit_pair(&pooled_pts[i], &pooled_pts[j], &pts, fi, fj) else {
                 continue;
             };
             let measured = |t: usize| {
@@ -629,13 +761,20 @@ pub(crate) fn estimate(
                 m(fi) && m(fj)
             };
             let pi = &pooled_pts[i];
+            let rn = white_read_off(&pooled_pts[i], &pooled_pts[j], &pts, fi, fj, &pair)
+                .unwrap_or(f64::NAN);
+            let rb = pair.rb;
+            let sigma = |t: usize, rho: f64, fit_sigma: f64| {
+                let (gi, gj) = ((fi, &pooled_sd[i]), (fj, &pooled_sd[j]));
+                fit_sigma.max(pair_sigma(pi, gi, gj, &pair, t, rho))
+            };
             if rn.is_finite() && measured(0) {
                 rho_n[i * n + j] = rn;
-                rho_n_sigma[i * n + j] = sn.max(pair_sigma(pi, fi, fj, 0, rn));
+                rho_n_sigma[i * n + j] = sigma(0, rn, pair.sn);
             }
             if rb.is_finite() && measured(2) {
                 rho_b[i * n + j] = rb;
-                rho_b_sigma[i * n + j] = sb.max(pair_sigma(pi, fi, fj, 2, rb));
+                rho_b_sigma[i * n + j] = sigma(2, rb, pair.sb);
             }
             for (m, s) in [
                 (&mut rho_n, &mut rho_n_sigma),

@@ -515,6 +515,7 @@ fn apply_fit(src: usize, r: &mut FitResult, bank: &mut BankState, retune: bool) 
                 filter = if b.stacked { "stacked" } else { "aligned" },
                 bandwidth_hz = ?b.bandwidth_hz(),
                 dc_gain = b.dc_gain(),
+                drift_model_held = r.event.as_ref().is_some_and(|e| e.drift_held),
                 "estimators retuned from the online noise estimate"
             );
             if let Some(w) = &a.dc_gain_warning {

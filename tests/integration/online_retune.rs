@@ -895,8 +895,8 @@ fn mc_identification_coverage_8h() {
 
 /// Issue 18 item 3: the retuned filter is never worse than the start-up one by more than
 /// 5 % at the configured bandwidth (10 Hz at 200 Hz), both designs evaluated under the
-/// truth (`ErrorUnderTruth`: white-noise variance of the fused rate and drift intensity);
-/// asserted for the white part only (see the end).
+/// truth (`ErrorUnderTruth`: white-noise variance of the fused rate and drift intensity),
+/// both asserted.
 /// Start-up model as in the issue: ARW 0.2, RRW 1.0 deg/h/sqrt(h), no correlation; the
 /// daemon's retune loop (`OnlineNoise::retune` every 600 s after 300 stationary s).
 #[test]
@@ -946,6 +946,17 @@ fn mc_retuned_filter_is_not_worse_at_the_configured_bandwidth() {
                 assert!((e.bandwidth_hz.unwrap() / 10.0 - 1.0).abs() < 1e-6);
                 let w = e.white_var_rad2_per_s2 / e0.white_var_rad2_per_s2;
                 let d = e.drift_rad2_per_s3 / e0.drift_rad2_per_s3;
+                // The first level's DC weights are the minimum-drift weights of its drift
+                // model: the drift check of `retune.rs` relies on it.
+                let gls = |m: &ArrayNoise| {
+                    let w = vgyro::estimation::fusion::optimal_weights(m, 1e-6).unwrap();
+                    let q = truth.q_b();
+                    (0..N)
+                        .map(|a| (0..N).map(|b| w[a] * q[(a, b)] * w[b]).sum::<f64>())
+                        .sum::<f64>()
+                };
+                let d_gls = gls(&current) / gls(&start);
+                assert!((d_gls / d - 1.0).abs() < 1e-4, "DC weights: {d_gls} vs {d}");
                 ratios.push((w, d));
                 worst = (worst.0.max(w), worst.1.max(d));
             }
@@ -968,13 +979,12 @@ fn mc_retuned_filter_is_not_worse_at_the_configured_bandwidth() {
             );
         }
     }
-    // The white part holds (worst 1.0000 on 2026-12-24). The drift part of the criterion
-    // is NOT met yet: while the step-bounded retunes walk K and rho_b towards the data,
-    // the drift intensity of single runs reached 3.8x (RRW-dominated, 40 min) and 2.0x
-    // (flicker-dominated, 2 h) the start-up design's (means 1.44x and 1.05x); printed
-    // above, not asserted.
+    // Both parts hold: white worst 1.0000, drift worst 1.021 on 2026-12-24. Before the
+    // drift check of `retune.rs` the step-bounded retunes, raising the resolved K_i and
+    // not the others, took single runs to 3.8x the start-up design's drift (RRW-dominated,
+    // 40 min) and 2.0x (flicker-dominated, 2 h).
     assert!(worst.0 <= 1.05, "worst white-variance ratio {}", worst.0);
-    println!("worst drift-intensity ratio {:.3} (not asserted)", worst.1);
+    assert!(worst.1 <= 1.05, "worst drift-intensity ratio {}", worst.1);
 }
 
 /// Issue 18 item 1: a retune keeps the configured bandwidth (q_omega solved again), and

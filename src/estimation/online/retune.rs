@@ -19,10 +19,27 @@
 //! max(Lambda, eps) V'`, then `D^-1/2 C D^-1/2` to restore the unit diagonal. That keeps R
 //! positive definite and Q_b positive semi-definite for every N (for a uniform matrix it is
 //! `rho > -1/(N-1)`, shifted by eps). The projection has priority over the step bound.
+//!
+//! Drift check. The fused rate's long-term drift is set by the first level's DC weights,
+//! which are the minimum-drift weights `Q_b^-1 1 / (1' Q_b^-1 1)` of its drift model
+//! (`optimal_weights`; `tests/integration/online_retune.rs` checks the drift they give
+//! against `ErrorUnderTruth`, to 1e-4: Tikhonov and discretisation). Stepping some K_i and not others (a K that is only bounded is never
+//! raised, and each moves by at most `r` per retune) can invert their order: a gyro whose
+//! K is not yet resolved stays at the start-up value while the resolved ones climb, and
+//! the weights then lean on the gyro that drifts most (in a Monte Carlo with a start-up K
+//! of 1 deg/h/sqrt(h) and true K of 30, 42, 60, single runs reached 3.8 times the
+//! start-up design's drift). So the new drift model (every K_i and rho_b) is applied only
+//! if its weights do not raise the fused drift `w' Q_ref w` against the current model's,
+//! under a reference `Q_ref`: each K_i at its measured value, a bounded one at its bound
+//! (the largest the data allow, the pessimistic case for leaning on it; unbounded: the
+//! larger of old and new), the new rho_b. Otherwise the drift model is kept as it is
+//! (`Why::DriftHeld`) and the white model still moves. A hold is a no-regression rule,
+//! not an optimisation: it never moves the weights towards a model the data do not
+//! support over the current one.
 
 use crate::estimation::allan::Estimate;
 use crate::estimation::fusion::matrix::sym_eigen;
-use crate::estimation::fusion::{ArrayNoise, Correlation};
+use crate::estimation::fusion::{optimal_weights, ArrayNoise, Correlation, DEFAULT_TIKHONOV};
 
 /// Why a parameter got its new value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -35,6 +52,9 @@ pub enum Why {
     LoweredToBound,
     /// Only an upper bound was measured, above the current value: kept.
     KeptUnderBound,
+    /// The drift model (every K_i and rho_b) was kept: the new one would have raised the
+    /// fused drift under the estimate (module doc, "Drift check").
+    DriftHeld,
 }
 
 /// Old and new value of one gyro's scale parameter, SI.
@@ -70,6 +90,12 @@ pub struct RetuneEvent {
     /// The PSD projection changed the white / drift matrix.
     pub rho_n_projected: bool,
     pub rho_b_projected: bool,
+    /// The drift model was kept (module doc, "Drift check"): the fused drift intensity
+    /// under the reference model with the new drift model and with the old one,
+    /// (rad/s)^2/s.
+    pub drift_held: bool,
+    pub drift_new_rad2_per_s3: f64,
+    pub drift_old_rad2_per_s3: f64,
 }
 
 /// Limits applied by a retune (part of [`super::OnlineSettings`]).
@@ -198,6 +224,49 @@ fn step_corr(
     (out, held, limited)
 }
 
+/// The drift check of the module doc: `(hold, drift_new, drift_old)`, the fused drift
+/// intensities `w' Q_ref w` of the minimum-drift weights ([`optimal_weights`]) of the new
+/// and the current drift model under the reference model (`k_est`: each gyro's pooled
+/// RRW estimate). `None` when a model cannot be
+/// built (then nothing is held).
+fn drift_check(
+    current: &ArrayNoise,
+    k_est: &[Estimate],
+    arw_new: &[f64],
+    rrw_new: &[f64],
+    cb_new: &[f64],
+) -> Option<(bool, f64, f64)> {
+    let n = current.n();
+    let k_ref: Vec<f64> = (0..n)
+        .map(|g| match k_est[g] {
+            Estimate::Estimate { value, .. } => value,
+            Estimate::UpperBound(u) if u.is_finite() => u,
+            Estimate::UpperBound(_) => current.rrw()[g].max(rrw_new[g]),
+        })
+        .collect();
+    if k_ref.iter().all(|&k| k <= 0.0) {
+        return None;
+    }
+    let cb = Correlation::Matrix(cb_new.to_vec());
+    let reference = ArrayNoise::new(arw_new, &k_ref, &Correlation::Uniform(0.0), &cb).ok()?;
+    let new = ArrayNoise::new(arw_new, rrw_new, &Correlation::Uniform(0.0), &cb).ok()?;
+    let drift = |m: &ArrayNoise| -> Option<f64> {
+        let w = optimal_weights(m, DEFAULT_TIKHONOV).ok()?;
+        let q = reference.q_b();
+        Some(
+            (0..n)
+                .map(|a| (0..n).map(|b| w[a] * q[(a, b)] * w[b]).sum::<f64>())
+                .sum(),
+        )
+    };
+    let (d_new, d_old) = (drift(&new)?, drift(current)?);
+    Some((d_new > d_old * (1.0 + DRIFT_TOLERANCE), d_new, d_old))
+}
+
+/// Relative rise of the fused drift under the reference model that the drift check lets
+/// pass (rounding only).
+const DRIFT_TOLERANCE: f64 = 1e-9;
+
 /// The guarded new noise model and its log entry; `None` when the result fails the
 /// `ArrayNoise` validation (cannot happen after the projection, kept as a last guard).
 pub(crate) fn apply(
@@ -233,9 +302,27 @@ pub(crate) fn apply(
     let (cb, held_b, lim_b) = step_corr(&cb_old, &est.rho_b, &est.rho_b_sigma, n, rails);
     let (cn, proj_n) = nearest_correlation(&cn, n, rails.min_eigenvalue);
     let (cb, proj_b) = nearest_correlation(&cb, n, rails.min_eigenvalue);
+    let arw_new: Vec<f64> = arw.iter().map(|c| c.new).collect();
+    let rrw_new: Vec<f64> = rrw.iter().map(|c| c.new).collect();
+    let k_est: Vec<Estimate> = est.gyros.iter().map(|g| g.pooled.rrw).collect();
+    let check = drift_check(current, &k_est, &arw_new, &rrw_new, &cb);
+    let (drift_held, drift_new, drift_old) = check.unwrap_or((false, f64::NAN, f64::NAN));
+    let (rrw, cb) = if drift_held {
+        let kept = rrw
+            .iter()
+            .map(|c| ParamChange {
+                new: c.old,
+                why: Why::DriftHeld,
+                ..*c
+            })
+            .collect();
+        (kept, cb_old.clone())
+    } else {
+        (rrw, cb)
+    };
     let noise = ArrayNoise::new(
-        &arw.iter().map(|c| c.new).collect::<Vec<_>>(),
-        &rrw.iter().map(|c| c.new).collect::<Vec<_>>(),
+        &arw_new,
+        &rrw.iter().map(|c: &ParamChange| c.new).collect::<Vec<_>>(),
         &Correlation::Matrix(cn.clone()),
         &Correlation::Matrix(cb.clone()),
     )
@@ -252,7 +339,10 @@ pub(crate) fn apply(
         rho_pairs_held: held_n + held_b,
         rho_pairs_step_limited: lim_n + lim_b,
         rho_n_projected: proj_n,
-        rho_b_projected: proj_b,
+        rho_b_projected: proj_b && !drift_held,
+        drift_held,
+        drift_new_rad2_per_s3: drift_new,
+        drift_old_rad2_per_s3: drift_old,
     };
     Some((noise, event))
 }
@@ -287,6 +377,37 @@ mod tests {
         assert_eq!((c.new, c.why), (2.0, Why::StepLimited));
         let c = guarded_scale(0, 0.0, Estimate::UpperBound(4.0), 2.0);
         assert_eq!(c.new, 0.0);
+    }
+
+    #[test]
+    fn the_drift_model_is_held_when_it_would_lean_on_an_unresolved_gyro() {
+        let e = |v| Estimate::Estimate {
+            value: v,
+            sigma: 0.0,
+        };
+        let arw = [1e-4; 3];
+        let zero = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let start = ArrayNoise::new(
+            &arw,
+            &[1e-6; 3],
+            &Correlation::Uniform(0.0),
+            &Correlation::Uniform(0.0),
+        )
+        .unwrap();
+        // Gyros 0 and 1 measured at 30e-6 and stepped to 1.5e-6; gyro 2 only bounded at
+        // 60e-6 and kept at 1e-6: the new weights would lean on gyro 2.
+        let k_est = [e(30e-6), e(42e-6), Estimate::UpperBound(60e-6)];
+        let (held, d_new, d_old) =
+            drift_check(&start, &k_est, &arw, &[1.5e-6, 1.5e-6, 1e-6], &zero).unwrap();
+        assert!(held && d_new > d_old, "{d_new} {d_old}");
+        // All three measured and stepped together: the weights stay equal, not held.
+        let k_est = [e(30e-6), e(42e-6), e(60e-6)];
+        let (held, d_new, d_old) = drift_check(&start, &k_est, &arw, &[1.5e-6; 3], &zero).unwrap();
+        assert!(!held && (d_new / d_old - 1.0).abs() < 1e-9);
+        // The order of the truth: leaning on the least drifting gyro passes.
+        let (held, d_new, d_old) =
+            drift_check(&start, &k_est, &arw, &[1.5e-6, 1.5e-6, 2.25e-6], &zero).unwrap();
+        assert!(!held && d_new < d_old);
     }
 
     #[test]

@@ -390,12 +390,15 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3])
             }
         })
     };
+    // Each bound once (its chi-square quantiles are the costly part of a fit).
+    let bounds: [std::cell::OnceCell<f64>; 3] = Default::default();
+    let bound = |t: usize| *bounds[t].get_or_init(|| upper_bound(pts, &c, t));
     let own = pass(&[0.0; 3], 0.0);
     let sd = [0, 1, 2].map(|t| {
         let coef = c[TERMS[t].0];
         if set & (1 << t) == 0 {
             // Outside the model: anywhere between 0 and its bound (uniform).
-            upper_bound(pts, &c, t).powi(2) / 3f64.sqrt()
+            bound(t).powi(2) / 3f64.sqrt()
         } else {
             own[t].map_or(coef, |(_, s)| s.min(coef))
         }
@@ -414,7 +417,7 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3])
                     sigma: 0.5 * rel[t] * value,
                 }
             }
-            _ => Estimate::UpperBound(upper_bound(pts, &c, t)),
+            _ => Estimate::UpperBound(bound(t)),
         }
     };
     let terms = TermEstimates {

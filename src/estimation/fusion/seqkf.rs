@@ -23,7 +23,9 @@
 //!
 //! Scalar update with `a = P h`, `s = h'a + r`, `k = a / s`, `x += k (z - h'x)`:
 //! - `UpdateForm::Joseph`: `P = (I - k h') P (I - k h')' + r k k'` (first-order insensitive to
-//!   gain round-off; ~3 n^2 per scalar; used by the small aligned filter);
+//!   gain round-off; as `B - c k' + r k k'`, `B = P - k a'`, `c = B h`, with B's entries
+//!   formed where they are used and never stored: ~n^2 per scalar; used by the small
+//!   aligned filter);
 //! - `UpdateForm::Symmetric`: `P -= a k'`, used by the 51-state stacked filter for speed.
 //!   The m scalar updates of one group are *deferred*: `P_0` (the covariance before the
 //!   group) stays fixed while the group runs, and with `P_r = P_0 - sum_{q<=r} a_q k_q'`,
@@ -193,7 +195,6 @@ pub(crate) struct Core {
     pub(crate) p: Vec<f64>,
     a: Vec<f64>,
     k: Vec<f64>,
-    b: Vec<f64>,
     c: Vec<f64>,
     hidx: Vec<usize>,
     hval: Vec<f64>,
@@ -273,11 +274,6 @@ impl Core {
             p,
             a: vec![0.0; n],
             k: vec![0.0; n],
-            b: if form == UpdateForm::Joseph {
-                vec![0.0; n * n]
-            } else {
-                Vec::new()
-            },
             c: vec![0.0; n],
             hidx: vec![0; ng_max + 3],
             hval: vec![0.0; ng_max + 3],
@@ -445,27 +441,26 @@ impl Core {
             self.k[i] = self.a[i] / s;
             self.x[i] += self.k[i] * innov;
         }
-        // B = (I - k h') P = P - k a'
+        // Joseph form P = B - c k' + r k k' with B = (I - k h') P = P - k a' and c = B h,
+        // B never stored: c from the row's nnz columns of B first (every row of the old P is
+        // still intact), then the upper triangle from the old P's upper triangle (a row's
+        // upper part is not touched by the mirrored writes of the rows above it). The same
+        // operations in the same order as a stored B, so the same bits; a third of the work.
         for i in 0..n {
             let ki = self.k[i];
-            let brow = &mut self.b[i * n..(i + 1) * n];
-            for ((bij, pij), aj) in brow.iter_mut().zip(&self.p[i * n..]).zip(&self.a) {
-                *bij = pij - ki * aj;
-            }
-        }
-        // c = B h
-        for i in 0..n {
+            let row = &self.p[i * n..(i + 1) * n];
             let mut ci = 0.0;
             for t in 0..nnz {
-                ci += self.b[i * n + self.hidx[t]] * self.hval[t];
+                let j = self.hidx[t];
+                ci += (row[j] - ki * self.a[j]) * self.hval[t];
             }
             self.c[i] = ci;
         }
-        // P = B - c k' + r k k'  (upper triangle, mirrored)
         for i in 0..n {
-            let (ci, rki) = (self.c[i], r * self.k[i]);
+            let (ki, ci, rki) = (self.k[i], self.c[i], r * self.k[i]);
             for j in i..n {
-                let v = self.b[i * n + j] - ci * self.k[j] + rki * self.k[j];
+                let bij = self.p[i * n + j] - ki * self.a[j];
+                let v = bij - ci * self.k[j] + rki * self.k[j];
                 self.p[i * n + j] = v;
                 self.p[j * n + i] = v;
             }

@@ -111,17 +111,23 @@ fn u(v: &serde_json::Value, path: &[&str]) -> u64 {
     x.as_u64().unwrap_or_else(|| panic!("{path:?} in {v}"))
 }
 
-/// The simulated board for 4 s on a pty, the daemon reading it for 2.5 s with
-/// `serial_extra` added to its `[[serial]]` table: the run summary, the log, the CSV.
-fn board_and_daemon(tag: &str, serial_extra: &str) -> (serde_json::Value, String, PathBuf) {
-    let dir = common::tmpdir("e2e", tag);
-    let link = dir.join("board");
-    let cfg = write_config(&dir, &link);
+/// `write_config` with `serial_extra` added to its `[[serial]]` table.
+fn config_with(dir: &Path, link: &Path, serial_extra: &str) -> PathBuf {
+    let cfg = write_config(dir, link);
     let text = std::fs::read_to_string(&cfg).unwrap().replace(
         "reconnect_max_ms = 200\n",
         &format!("reconnect_max_ms = 200\n{serial_extra}"),
     );
     std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+/// The simulated board for 4 s on a pty, the daemon reading it for 2.5 s with
+/// `serial_extra` added to its `[[serial]]` table: the run summary, the log, the CSV.
+fn board_and_daemon(tag: &str, serial_extra: &str) -> (serde_json::Value, String, PathBuf) {
+    let dir = common::tmpdir("e2e", tag);
+    let link = dir.join("board");
+    let cfg = config_with(&dir, &link, serial_extra);
     let mut board = start_board(&cfg, &link, 4.0, &[]);
     let csv = dir.join("out.csv");
     let (s, stderr) = run_daemon(&cfg, 2.5, &csv);
@@ -173,9 +179,22 @@ fn batched_reads_carry_several_frames_and_lose_none() {
 
 #[test]
 fn unplugged_pty_is_reopened_and_the_gap_counted() {
-    let dir = common::tmpdir("e2e", "unplug");
+    unplug_and_reopen("unplug", "");
+}
+
+/// Batching reads the port off the reactor between reads (`serial.rs`): the cable pulled
+/// then is seen by that read (EIO), and the port reopened and put back on the reactor.
+#[test]
+fn unplugged_pty_is_reopened_while_batching() {
+    unplug_and_reopen("unplug-batched", "min_read_interval_ms = 20\n");
+}
+
+/// The board on a pty for 6 s with the cable out at board time 1 s for 1 s, the daemon
+/// reading it for 4 s with `serial_extra` in its `[[serial]]` table.
+fn unplug_and_reopen(tag: &str, serial_extra: &str) {
+    let dir = common::tmpdir("e2e", tag);
     let link = dir.join("board");
-    let cfg = write_config(&dir, &link);
+    let cfg = config_with(&dir, &link, serial_extra);
     // Cable out at board time 1.0 s for 1.0 s of wall time.
     let mut board = start_board(
         &cfg,

@@ -19,7 +19,11 @@
 //! read, and one chain, carries every frame of the interval. The price is latency: a
 //! frame waits up to the interval in the kernel's buffer before it is read, and it is
 //! stamped with the time of the read (so `output_lag_p99_ms`, which starts at the read,
-//! does not show the wait). The interval is bounded at 50 ms: the tty layer buffers 4 KiB
+//! does not show the wait). While the interval runs the port is off the reactor: tokio's
+//! epoll is edge-triggered, so a registered descriptor wakes the runtime at every chunk
+//! the tty layer delivers even when no task waits (measured: 258 wake-ups a second at
+//! 200 Hz and 20 ms, against 62 off the reactor); after the sleep one read takes what
+//! came, and only a read that finds nothing puts the port back on the reactor to wait. The interval is bounded at 50 ms: the tty layer buffers 4 KiB
 //! for a reader (`N_TTY_BUF_SIZE`), and 50 ms at 921,600 bit/s is 4,608 bytes.
 
 use crate::config::key::KeyError;
@@ -150,7 +154,7 @@ pub async fn read_port(cfg: SerialConfig, shutdown: Shutdown, sink: &mut (dyn By
                 backoff = Duration::from_millis(cfg.reconnect_min_ms);
                 sink.connected();
                 let interval = Duration::from_millis(cfg.min_read_interval_ms);
-                match read_connection(&afd, &shutdown, sink, interval).await {
+                match read_connection(afd, &cfg.port, &shutdown, sink, interval).await {
                     Ended::Shutdown => return,
                     Ended::Lost(why) => {
                         sink.disconnected();
@@ -178,35 +182,77 @@ pub async fn read_port(cfg: SerialConfig, shutdown: Shutdown, sink: &mut (dyn By
 /// Reads one open port until it is lost or shutdown is requested; with a non-zero
 /// `interval`, sleeps that long after each read (see the module doc).
 async fn read_connection(
-    afd: &AsyncFd<File>,
+    afd: AsyncFd<File>,
+    port: &str,
     shutdown: &Shutdown,
     sink: &mut (dyn ByteSink + Send),
     interval: Duration,
 ) -> Ended {
     let mut buf = vec![0u8; 64 * 1024];
+    let mut afd = afd;
     loop {
-        tokio::select! {
-            _ = shutdown.requested() => return Ended::Shutdown,
-            ready = afd.readable() => {
-                let mut guard = match ready {
-                    Ok(g) => g,
-                    Err(e) => return Ended::Lost(e.to_string()),
-                };
-                match guard.try_io(|inner| { let mut f: &File = inner.get_ref(); f.read(&mut buf) }) {
-                    Ok(Ok(0)) => return Ended::Lost("end of file (device gone)".into()),
-                    Ok(Ok(n)) => {
-                        sink.bytes(&buf[..n], host_now_ns());
-                        if !interval.is_zero() {
-                            tokio::select! {
-                                _ = shutdown.requested() => return Ended::Shutdown,
-                                _ = tokio::time::sleep(interval) => {}
-                            }
-                        }
-                    }
-                    Ok(Err(e)) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Ok(Err(e)) => return Ended::Lost(e.to_string()),
-                    Err(_would_block) => {}
+        // Registered with the reactor: wait for the first bytes (an idle port costs no
+        // wake-ups), then read as they come, or, batching, once.
+        loop {
+            match read_ready(&afd, shutdown, sink, &mut buf).await {
+                Some(Ok(())) if !interval.is_zero() => break,
+                Some(Ok(())) => {}
+                Some(Err(end)) => return end,
+                None => {}
+            }
+        }
+        // Batching: off the reactor while the interval runs. A registered descriptor
+        // wakes the runtime at every chunk the tty layer delivers (tokio's epoll is
+        // edge-triggered: an event per arrival, whether a task waits or not), four
+        // wake-ups per 20 ms at 200 Hz, each about as dear as the read it precedes.
+        // Deregistered, the timer is the only wake-up; when a read after it finds
+        // nothing, the port goes back on the reactor to wait.
+        let file = afd.into_inner();
+        loop {
+            tokio::select! {
+                _ = shutdown.requested() => return Ended::Shutdown,
+                _ = tokio::time::sleep(interval) => {}
+            }
+            let mut f: &File = &file;
+            match f.read(&mut buf) {
+                Ok(0) => return Ended::Lost("end of file (device gone)".into()),
+                Ok(n) => sink.bytes(&buf[..n], host_now_ns()),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => return Ended::Lost(e.to_string()),
+            }
+        }
+        afd = match register(file, port) {
+            Ok(a) => a,
+            Err(e) => return Ended::Lost(e.message),
+        };
+    }
+}
+
+/// One wait for readability and one read: `Some(Ok(()))` after bytes went to the sink,
+/// `None` on a spurious wake-up or an interrupted read, `Some(Err(_))` when it ends.
+async fn read_ready(
+    afd: &AsyncFd<File>,
+    shutdown: &Shutdown,
+    sink: &mut (dyn ByteSink + Send),
+    buf: &mut [u8],
+) -> Option<Result<(), Ended>> {
+    tokio::select! {
+        _ = shutdown.requested() => Some(Err(Ended::Shutdown)),
+        ready = afd.readable() => {
+            let mut guard = match ready {
+                Ok(g) => g,
+                Err(e) => return Some(Err(Ended::Lost(e.to_string()))),
+            };
+            match guard.try_io(|inner| { let mut f: &File = inner.get_ref(); f.read(buf) }) {
+                Ok(Ok(0)) => Some(Err(Ended::Lost("end of file (device gone)".into()))),
+                Ok(Ok(n)) => {
+                    sink.bytes(&buf[..n], host_now_ns());
+                    Some(Ok(()))
                 }
+                Ok(Err(e)) if e.kind() == std::io::ErrorKind::Interrupted => None,
+                Ok(Err(e)) => Some(Err(Ended::Lost(e.to_string()))),
+                Err(_would_block) => None,
             }
         }
     }

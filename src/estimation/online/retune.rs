@@ -336,8 +336,9 @@ pub(crate) fn apply(
         rho_n_new: cn,
         rho_b_old: cb_old,
         rho_b_new: cb,
-        rho_pairs_held: held_n + held_b,
-        rho_pairs_step_limited: lim_n + lim_b,
+        // A held drift model moved no rho_b pair, whatever its step would have been.
+        rho_pairs_held: held_n + if drift_held { 0 } else { held_b },
+        rho_pairs_step_limited: lim_n + if drift_held { 0 } else { lim_b },
         rho_n_projected: proj_n,
         rho_b_projected: proj_b && !drift_held,
         drift_held,

@@ -949,11 +949,9 @@ fn mc_retuned_filter_is_not_worse_at_the_configured_bandwidth() {
                 // The first level's DC weights are the minimum-drift weights of its drift
                 // model: the drift check of `retune.rs` relies on it.
                 let gls = |m: &ArrayNoise| {
-                    let w = vgyro::estimation::fusion::optimal_weights(m, 1e-6).unwrap();
-                    let q = truth.q_b();
-                    (0..N)
-                        .map(|a| (0..N).map(|b| w[a] * q[(a, b)] * w[b]).sum::<f64>())
-                        .sum::<f64>()
+                    truth
+                        .q_b()
+                        .quad(&vgyro::estimation::fusion::optimal_weights(m, 1e-6).unwrap())
                 };
                 let d_gls = gls(&current) / gls(&start);
                 assert!((d_gls / d - 1.0).abs() < 1e-4, "DC weights: {d_gls} vs {d}");

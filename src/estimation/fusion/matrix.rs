@@ -128,6 +128,14 @@ impl Mat {
         out
     }
 
+    /// The quadratic form `c' M c` (square M, `c` of its size).
+    pub fn quad(&self, c: &[f64]) -> f64 {
+        let n = c.len();
+        (0..n)
+            .map(|i| (0..n).map(|j| c[i] * self[(i, j)] * c[j]).sum::<f64>())
+            .sum()
+    }
+
     /// Trace.
     pub fn trace(&self) -> f64 {
         (0..self.rows.min(self.cols)).map(|i| self[(i, i)]).sum()

@@ -254,13 +254,6 @@ impl Steady {
     }
 }
 
-fn quad(m: &Mat, c: &[f64]) -> f64 {
-    let n = c.len();
-    (0..n)
-        .map(|i| (0..n).map(|j| c[i] * m[(i, j)] * c[j]).sum::<f64>())
-        .sum()
-}
-
 fn ratio(reference: f64, fused: f64) -> Option<f64> {
     (fused > 0.0).then(|| reference / fused)
 }
@@ -275,26 +268,26 @@ impl Analysis {
         let (t1, dc_gain) = st.dc()?;
         // Error growth = T(1) Q_b T(1)' + (1 - g)^2 q_omega (module doc), free of the
         // cancellation in dt q_omega - K_omega S K_omega' when q_omega >> q_v.
-        let growth = quad(noise.q_b(), &t1) + (1.0 - dc_gain).powi(2) * q_omega;
+        let growth = noise.q_b().quad(&t1) + (1.0 - dc_gain).powi(2) * q_omega;
         let r_d = noise.r().scaled(1.0 / dt);
         let white = st.white_variance(&r_d)?.max(0.0).sqrt();
-        let arw = quad(noise.r(), &t1).max(0.0).sqrt();
+        let arw = noise.r().quad(&t1).max(0.0).sqrt();
         let arw_in = arw / dc_gain;
         let bandwidth_hz = st.bandwidth(dt, dc_gain);
 
         let c = optimal_weights(noise, DEFAULT_TIKHONOV)?;
         let avg = vec![1.0 / n as f64; n];
-        let floor = quad(noise.q_b(), &c);
-        let rrw = quad(noise.q_b(), &t1).max(0.0).sqrt();
+        let floor = noise.q_b().quad(&c);
+        let rrw = noise.q_b().quad(&t1).max(0.0).sqrt();
         let rrw_in = rrw / dc_gain;
         let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
         let improvement = Improvement {
             drift_vs_single: ratio(min(noise.rrw()), rrw_in),
-            drift_vs_average: ratio(quad(noise.q_b(), &avg).sqrt(), rrw_in),
+            drift_vs_average: ratio(noise.q_b().quad(&avg).sqrt(), rrw_in),
             drift_vs_olc: ratio(floor.sqrt(), rrw_in),
             white_vs_single: min(noise.arw()) / arw_in,
-            white_vs_average: quad(noise.r(), &avg).sqrt() / arw_in,
-            white_vs_olc: quad(noise.r(), &c).sqrt() / arw_in,
+            white_vs_average: noise.r().quad(&avg).sqrt() / arw_in,
+            white_vs_olc: noise.r().quad(&c).sqrt() / arw_in,
         };
         let dc_gain_warning = ((dc_gain - 1.0).abs() > DC_GAIN_TOLERANCE).then(|| {
             format!(
@@ -370,7 +363,7 @@ impl ErrorUnderTruth {
         let white = st.white_variance(&truth.r().scaled(1.0 / dt))?;
         Ok(Self {
             white_var_rad2_per_s2: white.max(0.0),
-            drift_rad2_per_s3: quad(truth.q_b(), &t1).max(0.0),
+            drift_rad2_per_s3: truth.q_b().quad(&t1).max(0.0),
             dc_gain,
             bandwidth_hz: st.bandwidth(dt, dc_gain),
         })
@@ -411,7 +404,7 @@ impl RateModel {
                 let rinv = noise.r().inverse().ok_or(riccati_err("R singular"))?;
                 let n_eff2 = 1.0 / rinv.as_slice().iter().sum::<f64>();
                 let c = optimal_weights(noise, DEFAULT_TIKHONOV)?;
-                let q_beta = quad(noise.q_b(), &c);
+                let q_beta = noise.q_b().quad(&c);
                 let w = 2.0 * std::f64::consts::PI * f_c;
                 let scale = w * w * n_eff2;
                 let guess = (scale - q_beta).max(1e-6 * scale);

@@ -605,41 +605,57 @@ fn fit_pair(
     })
 }
 
+/// The points where term `t` (0 N, 2 K) has at least `MIN_SHARE` of both auto models,
+/// with `MIN_CLUSTERS` clusters: (index, the smaller share, the edf of the dominant term).
+fn pair_points<'a>(
+    pts: &'a [Point],
+    fi: &'a NoiseFit,
+    fj: &'a NoiseFit,
+    t: usize,
+) -> impl Iterator<Item = (usize, f64, f64)> + 'a {
+    pts.iter().enumerate().filter_map(move |(k, p)| {
+        let share = |f: &NoiseFit| {
+            let total: f64 = model_terms(&f.coeffs, p.tau).iter().sum();
+            term_avar(&f.coeffs, t, p.tau) / total
+        };
+        let s = share(fi).min(share(fj));
+        let a = dominant(&fi.coeffs, p.tau).max(dominant(&fj.coeffs, p.tau));
+        let edf = p.edf[a];
+        (s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS).then_some((k, s, edf))
+    })
+}
+
 /// Read-off standard error of a correlation of term `t` (0 N, 2 K) of gyros i, j: Fisher's
-/// `(1 - rho^2) / sqrt(n)` with `n` the effective sample count `edf` at the point where
-/// the term dominates both auto curves, discounted by its share (module doc), and, added
-/// in quadrature, the error of the other cross terms subtracted there (their fit
-/// standard deviations times their basis, over the term's `sqrt(c_i c_j)` basis) and of
-/// the auto curves' subtracted terms (`sd`: [`resolve`]'s standard deviations; `rho / 2`
-/// of each relative error): the point with the smallest total.
+/// `(1 - rho^2) / sqrt(n)` with `n` the effective sample count `edf`, discounted by the
+/// term's share (module doc), and, added in quadrature, the error of the other cross
+/// terms subtracted there (their fit standard deviations times their basis, over the
+/// term's `sqrt(c_i c_j)` basis) and of the auto curves' subtracted terms (`sd`:
+/// [`resolve`]'s standard deviations; `rho / 2` of each relative error). At point `at`
+/// (where rho_n was read off), or, with `None`, the point of [`pair_points`] with the
+/// smallest total (rho_b, which comes from the whole fit).
 fn pair_sigma(
     pts: &[Point],
     (fi, sdi): (&NoiseFit, &[f64; 3]),
     (fj, sdj): (&NoiseFit, &[f64; 3]),
     pair: &PairFit,
-    t: usize,
-    rho: f64,
+    (t, rho): (usize, f64),
+    at: Option<usize>,
 ) -> f64 {
     // Design columns: white 1 / tau, RRW tau / 3, flicker 2 ln2 / pi.
     let col = if t == 0 { 0 } else { 1 };
     let den = pair.den[col];
-    pts.iter()
-        .filter_map(|p| {
-            let share = |f: &NoiseFit| {
-                let total: f64 = model_terms(&f.coeffs, p.tau).iter().sum();
-                term_avar(&f.coeffs, t, p.tau) / total
-            };
-            let s = share(fi).min(share(fj));
-            let a = dominant(&fi.coeffs, p.tau).max(dominant(&fj.coeffs, p.tau));
-            let edf = p.edf[a];
-            if !(s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS && den > 0.0) {
-                return None;
-            }
+    if den <= 0.0 {
+        return f64::INFINITY;
+    }
+    pair_points(pts, fi, fj, t)
+        .filter(|&(k, _, _)| at.is_none_or(|a| a == k))
+        .map(|(k, s, edf)| {
+            let tau = pts[k].tau;
             let fisher = (1.0 - rho * rho) * (2.0 / edf).sqrt() / s / std::f64::consts::SQRT_2;
-            let x = [1.0 / p.tau, p.tau / 3.0, TWO_LN2_OVER_PI];
+            let x = [1.0 / tau, tau / 3.0, TWO_LN2_OVER_PI];
             let sub: f64 = (0..3)
-                .filter(|&k| k != col)
-                .map(|k| (pair.cross_sd[k] * x[k]).powi(2))
+                .filter(|&c| c != col)
+                .map(|c| (pair.cross_sd[c] * x[c]).powi(2))
                 .sum::<f64>()
                 .sqrt()
                 / (den * x[col]);
@@ -647,50 +663,38 @@ fn pair_sigma(
             let auto = |f: &NoiseFit, sd: &[f64; 3]| {
                 let e: f64 = (0..3)
                     .filter(|&o| o != t)
-                    .map(|o| (sd[o] * term_basis(o, p.tau)).powi(2))
+                    .map(|o| (sd[o] * term_basis(o, tau)).powi(2))
                     .sum();
-                0.5 * rho * e.sqrt() / term_avar(&f.coeffs, t, p.tau)
+                0.5 * rho * e.sqrt() / term_avar(&f.coeffs, t, tau)
             };
-            Some(fisher.hypot(sub).hypot(auto(fi, sdi)).hypot(auto(fj, sdj)))
+            fisher.hypot(sub).hypot(auto(fi, sdi)).hypot(auto(fj, sdj))
         })
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Read-off of rho_n at one Allan point (module doc): at the point where white noise
-/// dominates both auto curves most clearly (the point [`pair_sigma`] picks), the white
-/// parts `AVAR - others` of the two auto curves and of the cross curve (others: the
-/// auto models' flicker and RRW, the cross fit's), and their correlation. `None` when a
-/// white part is not positive or no point qualifies.
+/// Read-off of rho_n at one Allan point (module doc): at the point of [`pair_points`]
+/// where Fisher's relative error `sqrt(2 / edf) / share` is smallest, the white parts
+/// `AVAR - others` of the two auto curves and of the cross curve (others: the auto
+/// models' flicker and RRW, the cross fit's), and their correlation, with the point's
+/// index. `None` when a white part is not positive or no point qualifies.
 fn white_read_off(
     pii: &[Point],
     pjj: &[Point],
     pij: &[Point],
-    fi: &NoiseFit,
-    fj: &NoiseFit,
+    (fi, fj): (&NoiseFit, &NoiseFit),
     pair: &PairFit,
-) -> Option<f64> {
-    let best = (0..pij.len())
-        .filter_map(|k| {
-            let p = &pii[k];
-            let share = |f: &NoiseFit| {
-                let total: f64 = model_terms(&f.coeffs, p.tau).iter().sum();
-                term_avar(&f.coeffs, 0, p.tau) / total
-            };
-            let s = share(fi).min(share(fj));
-            let a = dominant(&fi.coeffs, p.tau).max(dominant(&fj.coeffs, p.tau));
-            let edf = p.edf[a];
-            (s >= MIN_SHARE && edf > 0.0 && p.clusters >= MIN_CLUSTERS)
-                .then(|| ((2.0 / edf).sqrt() / s, k))
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0))?
-        .1;
+) -> Option<(f64, usize)> {
+    let best = pair_points(pii, fi, fj, 0)
+        .filter(|&(k, _, _)| k < pij.len())
+        .min_by(|a, b| ((2.0 / a.2).sqrt() / a.1).total_cmp(&((2.0 / b.2).sqrt() / b.1)))?
+        .0;
     let tau = pij[best].tau;
     let white = |pts: &[Point], f: &NoiseFit| {
         pts[best].avar - model_avar(f, tau) + term_avar(&f.coeffs, 0, tau)
     };
     let (wi, wj) = (white(pii, fi), white(pjj, fj));
     let wij = pij[best].avar - pair.cross[1] * tau / 3.0 - pair.cross[2] * TWO_LN2_OVER_PI;
-    (wi > 0.0 && wj > 0.0).then(|| (wij / (wi * wj).sqrt()).clamp(-1.0, 1.0))
+    (wi > 0.0 && wj > 0.0).then(|| ((wij / (wi * wj).sqrt()).clamp(-1.0, 1.0), best))
 }
 
 fn raw_corr(acc: &SegmentedCovariance, idx: usize, n: usize) -> Vec<f64> {
@@ -764,20 +768,19 @@ pub(crate) fn estimate(
                 m(fi) && m(fj)
             };
             let pi = &pooled_pts[i];
-            let rn = white_read_off(&pooled_pts[i], &pooled_pts[j], &pts, fi, fj, &pair)
-                .unwrap_or(f64::NAN);
+            let read = white_read_off(&pooled_pts[i], &pooled_pts[j], &pts, (fi, fj), &pair);
             let rb = pair.rb;
-            let sigma = |t: usize, rho: f64, fit_sigma: f64| {
+            let sigma = |t: usize, rho: f64, fit_sigma: f64, at: Option<usize>| {
                 let (gi, gj) = ((fi, &pooled_sd[i]), (fj, &pooled_sd[j]));
-                fit_sigma.max(pair_sigma(pi, gi, gj, &pair, t, rho))
+                fit_sigma.max(pair_sigma(pi, gi, gj, &pair, (t, rho), at))
             };
-            if rn.is_finite() && measured(0) {
+            if let (Some((rn, at)), true) = (read, measured(0)) {
                 rho_n[i * n + j] = rn;
-                rho_n_sigma[i * n + j] = sigma(0, rn, pair.sn);
+                rho_n_sigma[i * n + j] = sigma(0, rn, pair.sn, Some(at));
             }
             if rb.is_finite() && measured(2) {
                 rho_b[i * n + j] = rb;
-                rho_b_sigma[i * n + j] = sigma(2, rb, pair.sb);
+                rho_b_sigma[i * n + j] = sigma(2, rb, pair.sb, None);
             }
             for (m, s) in [
                 (&mut rho_n, &mut rho_n_sigma),

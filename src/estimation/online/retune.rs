@@ -251,12 +251,10 @@ fn drift_check(
     let reference = ArrayNoise::new(arw_new, &k_ref, &Correlation::Uniform(0.0), &cb).ok()?;
     let new = ArrayNoise::new(arw_new, rrw_new, &Correlation::Uniform(0.0), &cb).ok()?;
     let drift = |m: &ArrayNoise| -> Option<f64> {
-        let w = optimal_weights(m, DEFAULT_TIKHONOV).ok()?;
-        let q = reference.q_b();
         Some(
-            (0..n)
-                .map(|a| (0..n).map(|b| w[a] * q[(a, b)] * w[b]).sum::<f64>())
-                .sum(),
+            reference
+                .q_b()
+                .quad(&optimal_weights(m, DEFAULT_TIKHONOV).ok()?),
         )
     };
     let (d_new, d_old) = (drift(&new)?, drift(current)?);

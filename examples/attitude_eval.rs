@@ -456,7 +456,7 @@ fn platform_stats(recs: &[Rec]) -> (f64, f64, f64) {
 /// each scenario's tuning seed; the attitude NEES of the MEKF over a Monte Carlo.
 fn platforms(dir: &Path, md: &mut String) -> Res<()> {
     const NEES_RUNS: usize = 24;
-    const NEES_S: usize = 30;
+    const NEES_S: usize = 120;
     let _ = writeln!(
         md,
         "### Platforms (issue 14): quadrotor, ground vehicle, hand-held\n\n\
@@ -557,33 +557,26 @@ fn platforms(dir: &Path, md: &mut String) -> Res<()> {
                 c.mag_rejected_chi2
             );
         }
-        // Attitude NEES of the MEKF with its defaults, started at the truth.
-        let mut s3 = vec![0.0; NEES_S];
-        for run_i in 0..NEES_RUNS {
-            let mut src = harness::Source::new(&sc, 1000 + run_i as u64)?;
-            let first = src.next_rec();
-            let mut m = Mekf::new(sc.attitude, Some(first.q_true))?;
-            m.step(&first);
-            let per_s = (1.0 / sc.model.dt_s).round() as usize;
-            for k in 1..NEES_S * per_s {
-                let r = src.next_rec();
-                m.step(&r);
-                if k % per_s == 0 {
-                    s3[k / per_s] += m.nees(&r).0 / NEES_RUNS as f64;
-                }
-            }
-        }
+        // Attitude NEES of the MEKF with its defaults, started at the truth: the first
+        // minute (the reported covariance learns the platform's accelerometer error over
+        // its 128 s window) and the second.
+        let s3 = harness::attitude_anees(&sc, sc.attitude, NEES_RUNS, NEES_S)?;
         let (lo3, hi3) = harness::anees_bounds(NEES_RUNS, 3, 0.95);
-        let tail = &s3[5..];
-        let inside =
-            tail.iter().filter(|v| **v >= lo3 && **v <= hi3).count() as f64 / tail.len() as f64;
-        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        let window = |a: usize, b: usize| {
+            let w = &s3[a..b];
+            let inside = w.iter().filter(|v| **v >= lo3 && **v <= hi3).count() as f64;
+            (
+                w.iter().sum::<f64>() / w.len() as f64,
+                100.0 * inside / w.len() as f64,
+            )
+        };
+        let ((m1, i1), (m2, i2)) = (window(5, 60), window(60, NEES_S));
         let _ = writeln!(
             md,
-            "\nAttitude NEES of the MEKF (defaults, {NEES_RUNS} seeds x {NEES_S} s, checkpoints \
-             every 1 s from 5 s): mean {mean:.2}, inside [{lo3:.2}, {hi3:.2}] at {:.0} % of the \
-             checkpoints.\n",
-            100.0 * inside
+            "\nAttitude NEES of the MEKF (defaults, reported covariance; {NEES_RUNS} seeds x \
+             {NEES_S} s, checkpoints every 1 s), against [{lo3:.2}, {hi3:.2}]: 5-60 s mean \
+             {m1:.2}, inside at {i1:.0} % of the checkpoints; 60-{NEES_S} s mean {m2:.2}, \
+             inside at {i2:.0} %.\n"
         );
         charts.push(Chart {
             title: format!("{name}: total attitude error, seed 1"),

@@ -60,7 +60,8 @@ pub enum Output {
 /// CSV header line (without newline); `fusion` adds the first-level estimators' columns,
 /// `attitude` the second level's: `corrected_*_rad_s`, `qw,qx,qy,qz` (body -> ENU),
 /// `roll_rad,pitch_rad,yaw_rad`, `bias_*_rad_s`, the 6x6 covariance diagonal
-/// (`att_var_*_rad2`: attitude error, body axes; `bias_var_*_rad2_s2`), `att_flags`.
+/// (`att_var_*_rad2`: attitude error, body axes, the reported covariance of
+/// `estimation::attitude`; `bias_var_*_rad2_s2`), `att_flags`.
 pub fn csv_header(fusion: bool, attitude: bool, source: bool) -> String {
     let mut h = String::from(if source { "t_s,source" } else { "t_s" });
     let mut cols = vec!["average"];

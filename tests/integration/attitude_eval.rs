@@ -262,6 +262,30 @@ fn nees_is_inside_its_chi_square_bounds_over_a_monte_carlo() {
 
 #[test]
 #[cfg_attr(debug_assertions, ignore)]
+fn the_reported_attitude_covariance_is_consistent_on_the_quadrotor_and_hand_held() {
+    // Issue 14: on the vibrating platforms the covariance the filter reports (its
+    // accelerometer noise measured at the filter's own time scale, update.rs "The reported
+    // covariance") must describe the error. Before this, the quadrotor's average attitude
+    // NEES was 16 and the hand-held's 1.5 (docs/attitude/RESULTS.md). Checkpoints every
+    // second from 60 s to 120 s: after one learning minute (about half the long window).
+    // The vehicle is not asserted: its turns last longer than the scales see (RESULTS.md).
+    const RUNS: usize = 24;
+    for name in ["quadrotor", "handheld"] {
+        let sc = Scenario::load(name).unwrap();
+        let a3 = harness::attitude_anees(&sc, sc.attitude, RUNS, 120).unwrap();
+        let tail = &a3[60..];
+        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
+        let (lo, hi) = harness::anees_bounds(RUNS, 3, 0.95);
+        let inside =
+            tail.iter().filter(|v| **v >= lo && **v <= hi).count() as f64 / tail.len() as f64;
+        println!("{name}: ANEES3 60-120 s mean {mean:.2}, inside [{lo:.2}, {hi:.2}] {inside:.2}");
+        assert!(mean >= lo && mean <= hi, "{name}: mean ANEES {mean}");
+        assert!(inside >= 0.6, "{name}: inside on {inside}");
+    }
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore)]
 fn the_residual_bias_converges_from_a_cold_start() {
     // TRIAD after 1 s at rest, initial bias std 720 deg/h; the true residual bias is the
     // array's common-mode turn-on bias (100 deg/h per gyro / sqrt(4) = 50 deg/h typical)

@@ -39,7 +39,7 @@
 // Matrix code indexed as the equations are written (P[i][j], K[i][m] H[m][j]).
 #![allow(clippy::needless_range_loop)]
 
-use super::adapt::Transported;
+use super::adapt::{Scales, Transported};
 use super::output::{AttitudeCounters, AttitudeFlags, AttitudeOutput};
 use crate::estimation::math::{self, Mat3, Quat, Vec3};
 use nalgebra::{Matrix3, Matrix6};
@@ -57,7 +57,16 @@ pub struct AttitudeFilter {
     pub(super) d: Derived,
     pub(super) q: Quat,
     pub(super) b: Vec3,
+    /// The covariance the gains are computed from (the filter's own noise model).
     pub(super) p: Mat6,
+    /// The covariance of this estimator's error under the measured accelerometer noise
+    /// (`update.rs`, "The reported covariance"): same transition, process noise and gains
+    /// as `p`, the accelerometer's white-equivalent noise at the filter's time scale in
+    /// the Joseph form. What [`covariance`](Self::covariance) and the outputs report.
+    /// Carried only once an update has used a noise other than its own (`rep_apart`);
+    /// until then it equals `p`, and `p` is reported (no second propagation).
+    pub(super) p_rep: Mat6,
+    pub(super) rep_apart: bool,
     pub(super) initialised: bool,
     pub(super) rate: Vec3,
     pub(super) flags: AttitudeFlags,
@@ -72,6 +81,9 @@ pub struct AttitudeFilter {
     /// (`adapt.rs`), run from the first sample on, through initialisation and after.
     pub(super) accel_stats: Transported,
     pub(super) mag_stats: Transported,
+    /// The accelerometer's multi-scale statistics (readings that reached the update, and
+    /// every valid one while averaging towards initialisation).
+    pub(super) accel_scales: Scales,
     /// `dt` of the last prediction (or averaging step), s.
     pub(super) last_dt: f64,
     /// Board time averaged towards initialisation, s.
@@ -153,6 +165,8 @@ impl AttitudeFilter {
             q: math::IDENTITY_Q,
             b: [0.0; 3],
             p: Mat6::zeros(),
+            p_rep: Mat6::zeros(),
+            rep_apart: false,
             initialised: false,
             rate: [0.0; 3],
             flags: AttitudeFlags::NONE,
@@ -163,6 +177,7 @@ impl AttitudeFilter {
             mag_aided: false,
             accel_stats: Transported::default(),
             mag_stats: Transported::default(),
+            accel_scales: Scales::default(),
             last_dt: 0.0,
             avg_t_s: 0.0,
         };
@@ -178,10 +193,13 @@ impl AttitudeFilter {
         self.flags = AttitudeFlags::NONE;
         self.accel_stats.reset();
         self.mag_stats.reset();
+        self.accel_scales.reset();
         self.avg_t_s = 0.0;
         self.last_dt = 0.0;
         self.initialised = false;
         self.p = self.initial_covariance(&math::IDENTITY_Q, self.d.tilt_var, self.d.yaw_var);
+        self.p_rep = self.p;
+        self.rep_apart = false;
         if let Some(q0) = self.d.q0 {
             self.start_at(q0);
         }
@@ -225,6 +243,7 @@ impl AttitudeFilter {
             for j in 0..6 {
                 if i < 3 || j < 3 {
                     self.p[(i, j)] = p0[(i, j)];
+                    self.p_rep[(i, j)] = p0[(i, j)];
                 }
             }
         }
@@ -350,27 +369,35 @@ impl AttitudeFilter {
         let u = math::sub(&omega_vg, &self.b);
         self.rate = u;
         let phi = math::scale(&u, dt);
-        self.accel_stats.transport(&phi);
         self.last_dt = dt;
         let dq = math::qexp(&phi);
+        let back = math::to_dcm(&dq);
+        self.accel_stats.transport_by(&back);
+        self.accel_scales.transport_by(&back);
         if let Some(q) = math::qnormalize(&math::qmul(&self.q, &dq)) {
             self.q = q;
         }
         let (a, g) = transition_blocks(&u, dt, &dq);
-        let mut p = propagated_covariance(&self.p, &a, &g);
         let (n2, k2) = (self.d.n2, self.d.k2);
         let (qtt, qtb, qbb) = (
             n2 * dt + k2 * dt * dt * dt / 3.0,
             -k2 * dt * dt / 2.0,
             k2 * dt,
         );
-        for i in 0..3 {
-            p[(i, i)] += qtt;
-            p[(i, i + 3)] += qtb;
-            p[(i + 3, i)] += qtb;
-            p[(i + 3, i + 3)] += qbb;
+        let propagate = |p: &Mat6| {
+            let mut p = propagated_covariance(p, &a, &g);
+            for i in 0..3 {
+                p[(i, i)] += qtt;
+                p[(i, i + 3)] += qtb;
+                p[(i + 3, i)] += qtb;
+                p[(i + 3, i + 3)] += qbb;
+            }
+            symmetrized(&p)
+        };
+        self.p = propagate(&self.p);
+        if self.rep_apart {
+            self.p_rep = propagate(&self.p_rep);
         }
-        self.p = symmetrized(&p);
         self.since_accel_s += dt;
         self.since_mag_s += dt;
         self.counters.predictions += 1;
@@ -447,13 +474,16 @@ impl AttitudeFilter {
         let dt_ok = dt.is_finite() && dt > 0.0;
         if dt_ok && math::is_finite(omega) {
             let phi = math::scale(&math::sub(omega, &self.b), dt);
-            self.accel_stats.transport(&phi);
-            self.mag_stats.transport(&phi);
+            let back = math::to_dcm(&math::qexp(&phi));
+            self.accel_stats.transport_by(&back);
+            self.mag_stats.transport_by(&back);
+            self.accel_scales.transport_by(&back);
         }
         let (step_dt, tau) = (if dt_ok { dt } else { 0.0 }, self.d.accel_tau_s);
         if let Some(a) = accel.filter(|a| math::is_finite(a) && math::norm(a) > 0.0) {
             self.accel_stats
                 .add(a, step_dt, tau, self.d.accel_chi2, self.d.accel_var);
+            self.accel_scales.add(a, step_dt);
         }
         if let Some(m) = mag.filter(|m| math::is_finite(m)) {
             let m = self.calibrate(m);
@@ -556,7 +586,7 @@ impl AttitudeFilter {
             yaw_rad: yaw,
             rate_rad_s: self.rate,
             bias_rad_s: self.b,
-            covariance_diagonal: std::array::from_fn(|i| self.p[(i, i)]),
+            covariance_diagonal: std::array::from_fn(|i| self.covariance()[(i, i)]),
             flags,
             counters: self.counters,
             initialised: self.initialised,
@@ -578,16 +608,29 @@ impl AttitudeFilter {
         self.b
     }
 
-    /// The full 6x6 error covariance (`dtheta` body axes rad^2, then `db` (rad/s)^2).
+    /// The full 6x6 error covariance (`dtheta` body axes rad^2, then `db` (rad/s)^2) of
+    /// this estimator under the measured accelerometer noise (`update.rs`, "The reported
+    /// covariance").
     pub fn covariance(&self) -> &Mat6 {
+        if self.rep_apart {
+            &self.p_rep
+        } else {
+            &self.p
+        }
+    }
+
+    /// The covariance the gains are computed from: the filter's own noise model.
+    pub fn gain_covariance(&self) -> &Mat6 {
         &self.p
     }
 
     /// Attitude error covariance about the navigation axes (E, N, U), rad^2:
-    /// `C P_tt C'` (the error `C dtheta` applied on the left, `q = Exp(C dtheta) (x) q_hat`).
+    /// `C P_tt C'` (the error `C dtheta` applied on the left, `q = Exp(C dtheta) (x) q_hat`),
+    /// from [`covariance`](Self::covariance).
     pub fn attitude_covariance_nav(&self) -> Mat3 {
         let c = math::na_mat(&math::to_dcm(&self.q));
-        math::from_na_mat(&(c * self.p.fixed_view::<3, 3>(0, 0) * c.transpose()))
+        let p = self.covariance();
+        math::from_na_mat(&(c * p.fixed_view::<3, 3>(0, 0) * c.transpose()))
     }
 
     pub fn flags(&self) -> AttitudeFlags {

@@ -34,6 +34,30 @@
 //! measured from the corrected `q_hat`, `Exp(dtheta_hat + e) = Exp(dtheta_hat) Exp(J_r e)`,
 //! `J_r ~= I - [dtheta_hat/2 x]`).
 //!
+//! # The reported covariance
+//!
+//! The gains come from `P`, propagated and updated with the filter's own noise model
+//! (`r_d` for the accelerometer). On a moving platform that model is not the error the
+//! estimate has: the accelerometer's error at the filter's time scale is larger (turns,
+//! thrust and drag) or smaller (a gait line that averages out) than one second of readings
+//! shows. A second covariance `P_rep` is carried with the same transition, process noise
+//! and gain `K`, and in the Joseph form the accelerometer's white-equivalent variance at
+//! the update's time scale (`adapt.rs`, "The noise at the filter's time scale"):
+//!
+//! ```text
+//! P_rep <- (I - K H) P_rep (I - K H)' + K (v(T_f) I) K',   T_f = dt / k,  k = tr(K_t H_t) / 2
+//! ```
+//!
+//! (`k`: the per-sample gain on the tilt; `K_t H_t` has it on each horizontal axis and none
+//! along the vertical). For any gain the Joseph form is the error covariance under the
+//! noise put into it: the sensitivity analysis of a suboptimal filter (Gelb, "Applied
+//! Optimal Estimation", MIT Press 1974, section 7.2; Maybeck, "Stochastic Models,
+//! Estimation and Control" vol. 1, 1979, section 6.4). `P_rep` is what
+//! [`covariance`](AttitudeFilter::covariance) and the outputs report; the gates and the
+//! gains keep `P`, so the estimate is the same as without it. Until the multi-scale
+//! statistics have a fit (4 s of readings) `v = r_d`, and for about one long window (128 s)
+//! they underestimate errors slower than the readings seen so far.
+//!
 //! Gates, in order: invalid (non-finite, zero), then the attitude-independent norm test,
 //! then (magnetometer) the dip of `v` against the reference dip, then the chi-square test of
 //! `nis = nu' S^-1 nu`. Recovery: past `recovery_timeout_s` without an accepted update, a
@@ -51,6 +75,15 @@ use super::filter::{AttitudeFilter, TIME_TOLERANCE_S};
 use super::output::{AttitudeFlags, UpdateOutcome};
 use crate::estimation::math::{self, Mat3, Vec3};
 use nalgebra::{Cholesky, SMatrix, SVector};
+
+/// The measurement noise of an update in the reported covariance's Joseph form.
+#[derive(Clone, Copy)]
+enum Report {
+    /// The update's own `R` (the magnetometer).
+    AsUpdate,
+    /// The accelerometer's measured white-equivalent noise.
+    AccelMeasured,
+}
 
 /// Why [`AttitudeFilter::correct`] did not correct.
 enum Refused {
@@ -114,6 +147,7 @@ impl AttitudeFilter {
         let result = self.correct_split(&nu, &h, &diag3(r_s), &diag3(r_d), self.d.accel_chi2);
         match result {
             Ok(nis) => {
+                self.accel_scales.add(&y_a, dt);
                 self.since_accel_s = 0.0;
                 self.accel_aided = true;
                 self.counters.accel_accepted += 1;
@@ -241,7 +275,7 @@ impl AttitudeFilter {
         chi2: f64,
         up: Option<Vec3>,
     ) -> Result<f64, Refused> {
-        self.correct_with(nu, h, r, r, chi2, up)
+        self.correct_with(nu, h, r, r, chi2, up, Report::AsUpdate)
     }
 
     /// As [`correct`](Self::correct) without the gain restriction, gated with `r_gate`
@@ -255,9 +289,12 @@ impl AttitudeFilter {
         r_upd: &[[f64; M]; M],
         chi2: f64,
     ) -> Result<f64, Refused> {
-        self.correct_with(nu, h, r_gate, r_upd, chi2, None)
+        self.correct_with(nu, h, r_gate, r_upd, chi2, None, Report::AccelMeasured)
     }
 
+    // The two noise matrices, the gate, the gain restriction and the reported noise are
+    // each one of the update's own choices; a struct for them would be built per call.
+    #[allow(clippy::too_many_arguments)]
     fn correct_with<const M: usize>(
         &mut self,
         nu: &[f64; M],
@@ -266,6 +303,7 @@ impl AttitudeFilter {
         r: &[[f64; M]; M],
         chi2: f64,
         up: Option<Vec3>,
+        report: Report,
     ) -> Result<f64, Refused> {
         let nu = SVector::<f64, M>::from(*nu);
         // Every model here observes the attitude only: H = [H_t 0].
@@ -298,7 +336,24 @@ impl AttitudeFilter {
             }
         }
         let dx: [f64; 6] = (k * nu).into();
-        self.p = joseph(&self.p, &k, &ht, &na_r(r));
+        let r = na_r(r);
+        let r_rep = match report {
+            Report::AsUpdate => r,
+            Report::AccelMeasured => {
+                // The per-sample gain on the tilt: `K_t H_t` has it twice on the
+                // horizontal plane and none along the measured vertical.
+                let gain = 0.5 * (k.fixed_view::<3, M>(0, 0) * ht).trace();
+                SMatrix::<f64, M, M>::identity() * self.accel_report_var(gain)
+            }
+        };
+        if r_rep != r && !self.rep_apart {
+            self.p_rep = self.p;
+            self.rep_apart = true;
+        }
+        if self.rep_apart {
+            self.p_rep = joseph(&self.p_rep, &k, &ht, &r_rep);
+        }
+        self.p = joseph(&self.p, &k, &ht, &r);
         self.inject(&dx);
         Ok(nis)
     }
@@ -313,6 +368,34 @@ impl AttitudeFilter {
             self.b[a] += dx[a + 3];
         }
         self.p = reset_covariance(&self.p, &dtheta);
+        if self.rep_apart {
+            self.p_rep = reset_covariance(&self.p_rep, &dtheta);
+        }
+    }
+
+    /// The accelerometer's per-axis variance (m^2/s^4) in the reported covariance for an
+    /// update whose per-sample tilt gain is `gain`: the multi-scale white-equivalent at
+    /// the update's time scale `dt / gain` (`adapt.rs`), at least the sensor's own, where
+    /// it is resolved from the update's own long-run variance; else that one.
+    pub(super) fn accel_report_var(&self, gain: f64) -> f64 {
+        let fallback = self.accel_noise_vars().1;
+        if !(gain > 0.0 && self.last_dt > 0.0) {
+            return fallback;
+        }
+        // Resolved (adapt.rs): the readings' one-second spread is at least twice the
+        // sensor's own noise, and the white-equivalent lies outside two relative standard
+        // errors of the update's own.
+        if self.accel_stats.s2 < 2.0 * self.d.accel_var {
+            return fallback;
+        }
+        let t_f = self.last_dt / gain;
+        let sc = &self.accel_scales;
+        match sc.accel_var_at(t_f) {
+            Some(v) if (v / fallback).ln().abs() > 2.0 / sc.windows_at(t_f).sqrt() => {
+                v.max(self.d.accel_var)
+            }
+            _ => fallback,
+        }
     }
 
     /// Realigns the tilt to the measured vertical; returns the rotation angle (rad).
@@ -355,14 +438,20 @@ impl AttitudeFilter {
         let mut t = Mat6::identity();
         t.fixed_view_mut::<3, 3>(0, 0)
             .copy_from(&math::na_mat(&math::to_dcm(&self.q)));
-        let mut pn = t * self.p * t.transpose();
-        for (i, _) in axes.iter().enumerate().filter(|(_, on)| **on) {
-            pn.row_mut(i).fill(0.0);
-            pn.column_mut(i).fill(0.0);
-            pn[(i, i)] = var;
+        let reinit = |p: &Mat6| {
+            let mut pn = t * p * t.transpose();
+            for (i, _) in axes.iter().enumerate().filter(|(_, on)| **on) {
+                pn.row_mut(i).fill(0.0);
+                pn.column_mut(i).fill(0.0);
+                pn[(i, i)] = var;
+            }
+            // P = T' P_n T.
+            symmetrized(&(t.transpose() * pn * t))
+        };
+        self.p = reinit(&self.p);
+        if self.rep_apart {
+            self.p_rep = reinit(&self.p_rep);
         }
-        // P = T' P_n T.
-        self.p = symmetrized(&(t.transpose() * pn * t));
     }
 
     fn inject_rotation(&mut self, dtheta: &Vec3) {

@@ -283,6 +283,33 @@ impl Mekf {
     }
 }
 
+/// The average attitude NEES (3 dof) of the MEKF with `settings` over `runs` seeds (1000,
+/// 1001, ...) of `len_s` seconds of scenario `sc`, each started at the truth, at every
+/// whole second (index: the second).
+pub fn attitude_anees(
+    sc: &Scenario,
+    settings: AttitudeSettings,
+    runs: usize,
+    len_s: usize,
+) -> Result<Vec<f64>, String> {
+    let mut s3 = vec![0.0; len_s];
+    let per_s = (1.0 / sc.model.dt_s).round() as usize;
+    for run in 0..runs {
+        let mut src = Source::new(sc, 1000 + run as u64)?;
+        let first = src.next_rec();
+        let mut m = Mekf::new(settings, Some(first.q_true))?;
+        m.step(&first);
+        for k in 1..len_s * per_s {
+            let r = src.next_rec();
+            m.step(&r);
+            if k % per_s == 0 {
+                s3[k / per_s] += m.nees(&r).0 / runs as f64;
+            }
+        }
+    }
+    Ok(s3)
+}
+
 /// Two-sided bounds of the average of `m` independent chi-square(`dof`) variables at
 /// `confidence` (e.g. 0.95): `chi2_{(1 -+ c)/2}(m dof) / m`.
 pub fn anees_bounds(m: usize, dof: usize, confidence: f64) -> (f64, f64) {

@@ -216,6 +216,16 @@ const SCALES_FADE_S: f64 = 4.0 * LONG_SCALE_S;
 /// Board time between two fits of [`Scales`], s.
 const REFIT_S: f64 = 1.0;
 const NS: usize = SCALES_S.len();
+/// `1 / T` of the short means, then of the long one, 1/s.
+const INV_SCALES: [f64; NS + 1] = {
+    let mut inv = [1.0 / LONG_SCALE_S; NS + 1];
+    let mut j = 0;
+    while j < NS {
+        inv[j] = 1.0 / SCALES_S[j];
+        j += 1;
+    }
+    inv
+};
 
 /// The accelerometer's white-equivalent noise across the vertical at several averaging
 /// times, from the consistency of gyro-transported means (module doc, "The noise at the
@@ -243,7 +253,6 @@ pub(super) struct Scales {
     /// board time since it.
     white: [f64; NS],
     since_fit_s: f64,
-    fitted: bool,
     /// Board time averaged, s.
     t_s: f64,
 }
@@ -268,10 +277,7 @@ impl Scales {
         }
         let k = self.n + 1;
         let first = 1.0 / k as f64;
-        let a: [f64; NS + 1] = std::array::from_fn(|j| {
-            let t = if j < NS { SCALES_S[j] } else { LONG_SCALE_S };
-            first.max((dt / t).min(1.0))
-        });
+        let a: [f64; NS + 1] = std::array::from_fn(|j| first.max((dt * INV_SCALES[j]).min(1.0)));
         for j in 0..=NS {
             let b = 1.0 - a[j];
             let d = math::sub(y, &self.means[j]);
@@ -297,7 +303,7 @@ impl Scales {
             return;
         }
         let up = math::scale(&long, 1.0 / g2.sqrt());
-        let fade = (1.0 / k as f64).max((dt / SCALES_FADE_S).min(1.0));
+        let fade = first.max((dt * (1.0 / SCALES_FADE_S)).min(1.0));
         for j in 0..NS {
             // Only the part across the vertical tilts the estimate.
             let d = math::sub(&self.means[j], &long);
@@ -314,7 +320,7 @@ impl Scales {
         }
         self.since_fit_s += dt;
         self.t_s += dt;
-        if !self.fitted || self.since_fit_s >= REFIT_S {
+        if self.since_fit_s >= REFIT_S {
             self.refit();
         }
     }
@@ -371,7 +377,6 @@ impl Scales {
             self.white = [f64::NAN; NS];
             return;
         };
-        self.fitted = true;
         for j in 0..NS {
             let c = &self.coef[j];
             self.white[j] = if self.has_difference(j) {

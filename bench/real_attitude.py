@@ -130,7 +130,10 @@ def run_vgyro(exe, folder, work):
         header = f.readline().strip().split(",")
         data = np.genfromtxt(f, delimiter=",")
     col = {h: data[:, i] for i, h in enumerate(header)}
-    return col["t_s"], np.degrees(col["roll_rad"]), np.degrees(col["pitch_rad"])
+    # The reported attitude std about the body x and y axes (deg): near level, roll's and
+    # pitch's.
+    std = np.degrees(np.sqrt(np.stack([col["att_var_x_rad2"], col["att_var_y_rad2"]], 1)))
+    return col["t_s"], np.degrees(col["roll_rad"]), np.degrees(col["pitch_rad"]), std
 
 
 def rms_offset(err):
@@ -172,6 +175,21 @@ def score(t, roll, pitch, imu1, gt, lag_s):
     }
 
 
+def consistency(t, roll, pitch, std, tv, imu1):
+    """RMS of the error against the DOT's on-board attitude (constant offset removed,
+    t >= SKIP_S) over vgyro's reported std, roll and pitch, and the mean reported std (deg).
+    The reference has errors of its own, so a value below 1 is the covariance being
+    cautious or the reference agreeing, above 1 the covariance too small."""
+    s_on = np.stack([np.interp(t, tv, std[:, i], left=np.nan, right=np.nan) for i in range(2)], 1)
+    m = (t >= SKIP_S) & np.isfinite(roll) & np.isfinite(pitch) & np.all(np.isfinite(s_on), 1)
+    out = []
+    for i, (est, ref) in enumerate(((roll, imu1["Euler_X"]), (pitch, imu1["Euler_Y"]))):
+        e = wrap(est[m] - ref[m])
+        e = e - e.mean()
+        out.append(float(np.sqrt(np.mean((e / s_on[m, i]) ** 2))))
+    return {"rms_z": out, "mean_std_deg": [float(np.mean(s_on[m, i])) for i in range(2)]}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data")
@@ -195,7 +213,7 @@ def main():
             lag = aircraft_lag(t, imu1, gt_shift)
             row = {"aircraft_lag_s": lag}
             row["dot_onboard"] = score(t, imu1["Euler_X"], imu1["Euler_Y"], imu1, gt_shift, lag)
-            tv, rv, pv = run_vgyro(a.vgyro, folder, work)
+            tv, rv, pv, sv = run_vgyro(a.vgyro, folder, work)
             # The replay's board time starts at the import grid's first sample, the files'
             # common first time: put the references on the same origin.
             ref = dict(imu1)
@@ -204,6 +222,7 @@ def main():
             pv_on = np.interp(ref_t, tv, pv, left=np.nan, right=np.nan)
             ok = np.isfinite(rv_on) & np.isfinite(pv_on)
             row["vgyro"] = score(ref_t[ok], rv_on[ok], pv_on[ok], {k: v[ok] for k, v in ref.items()}, gt_shift, lag)
+            row["vgyro_z"] = consistency(ref_t, rv_on, pv_on, sv, tv, imu1)
             for name, (r, p) in baselines(gyr, acc).items():
                 row[name] = score(t, r, p, imu1, gt_shift, lag)
             results[fl] = row
@@ -239,6 +258,21 @@ def main():
                 lag_cell = (f"{results[fl]['aircraft_lag_s']:+.2f} | " if not src else " | ")
             lines.append(f"| {label} | " + lag_cell + " | ".join(cells) + " |")
         lines.append("")
+    lines.append(
+        "Consistency of vgyro's reported covariance (t >= 2 s): RMS of the roll / pitch error "
+        "against the DOT's on-board attitude (constant offset removed) over the reported std "
+        "(`att_var_x`, `att_var_y`), and the mean reported std (deg). The reference has errors "
+        "of its own (1 is a consistent covariance with a perfect reference):\n"
+    )
+    lines.append("| flight | RMS error / std, roll / pitch | mean std (deg), roll / pitch |")
+    lines.append("| --- | --- | --- |")
+    for fl in FLIGHTS:
+        z = results[fl]["vgyro_z"]
+        lines.append(f"| {fl} | {z['rms_z'][0]:.2f} / {z['rms_z'][1]:.2f} | "
+                     f"{z['mean_std_deg'][0]:.2f} / {z['mean_std_deg'][1]:.2f} |")
+    zs = np.array([results[f]["vgyro_z"]["rms_z"] for f in FLIGHTS])
+    lines.append(f"| **mean** | {zs[:, 0].mean():.2f} / {zs[:, 1].mean():.2f} | |")
+    lines.append("")
     text = "\n".join(lines)
     print(text)
     if a.markdown:

@@ -332,6 +332,17 @@ fn default_attitude_beats_the_baselines_on_the_quadrotor_flights() {
             assert!(mr < mean(base, 0), "{base} roll {} <= {mr}", mean(base, 0));
             assert!(mp < mean(base, 1), "{base} pitch {} <= {mp}", mean(base, 1));
         }
+        // The reported covariance is not over-confident on any flight: the RMS of the roll
+        // and pitch error against the DOT's attitude over the reported std stays below 1.5
+        // (0.12-1.16 measured, docs/real/RESULTS.md; the reference's own error only adds).
+        for name in FLIGHTS {
+            for i in 0..2 {
+                let z = b["flights"][name]["vgyro_z"]["rms_z"][i]
+                    .as_f64()
+                    .unwrap_or_else(|| panic!("{name}: no rms_z"));
+                assert!(z < 1.5, "{name}: RMS error / reported std {z} (axis {i})");
+            }
+        }
     }
     let _ = std::fs::remove_dir_all(&work);
 }

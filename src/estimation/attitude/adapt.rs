@@ -249,8 +249,8 @@ pub(super) struct Scales {
     /// vertical, and its coefficients for a white reading, a white gyro and a bias.
     sum_d2: [f64; NS],
     coef: [[f64; 3]; NS],
-    /// The last fit's white-equivalent per scale (`NaN`: no difference yet), and the
-    /// board time since it.
+    /// The last fit's white-equivalent per scale (not positive: none yet), and the board
+    /// time since the fit.
     white: [f64; NS],
     since_fit_s: f64,
     /// Board time averaged, s.
@@ -392,16 +392,10 @@ impl Scales {
     /// the scales with a difference, held beyond them. `None` before the first fit or
     /// when every scale is zero.
     pub fn accel_var_at(&self, t: f64) -> Option<f64> {
-        self.interpolate(&self.white, t)
-    }
-
-    /// Log-log interpolation at `t` (s) of per-scale `values`, over the scales with a
-    /// positive white-equivalent; held beyond them.
-    fn interpolate(&self, values: &[f64; NS], t: f64) -> Option<f64> {
         let mut prev: Option<(f64, f64)> = None;
         let x = t.max(f64::MIN_POSITIVE).ln();
-        for j in (0..NS).filter(|&j| self.white[j] > 0.0 && values[j] > 0.0) {
-            let p = (SCALES_S[j].ln(), values[j].ln());
+        for j in (0..NS).filter(|&j| self.white[j] > 0.0) {
+            let p = (SCALES_S[j].ln(), self.white[j].ln());
             match prev {
                 None if x <= p.0 => return Some(p.1.exp()),
                 Some(a) if x <= p.0 => {

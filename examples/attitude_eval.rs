@@ -456,6 +456,7 @@ fn platform_stats(recs: &[Rec]) -> (f64, f64, f64) {
 /// each scenario's tuning seed; the attitude NEES of the MEKF over a Monte Carlo.
 fn platforms(dir: &Path, md: &mut String) -> Res<()> {
     const NEES_RUNS: usize = 24;
+    const MAG_RESIDUAL_UT: f64 = 0.5;
     const NEES_S: usize = 120;
     let _ = writeln!(
         md,
@@ -578,6 +579,42 @@ fn platforms(dir: &Path, md: &mut String) -> Res<()> {
              {m1:.2}, inside at {i1:.0} % of the checkpoints; 60-{NEES_S} s mean {m2:.2}, \
              inside at {i2:.0} %.\n"
         );
+        if sc.model.effects.magnetometer {
+            // The same platform with a calibration residual in its magnetometer (0.5 uT
+            // per sensor axis, drawn per seed), the filter told nothing of it and told it
+            // (`mag_residual_std_ut`, update.rs "The magnetometer's residual").
+            let mut with_residual = sc.clone();
+            with_residual.model.mag_residual_std_ut = MAG_RESIDUAL_UT;
+            let mut told = with_residual.clone();
+            told.attitude.mag_residual_std_ut = MAG_RESIDUAL_UT;
+            let mut parts = Vec::new();
+            for (label, v) in [("0 (default)", &with_residual), ("0.5", &told)] {
+                let a = harness::attitude_anees(v, v.attitude, NEES_RUNS, NEES_S)?;
+                let w = &a[60..NEES_S];
+                let inside = w.iter().filter(|v| **v >= lo3 && **v <= hi3).count() as f64;
+                let mut rms = ErrStats::default();
+                for seed in EVAL_SEEDS {
+                    let recs = record(v, seed, 120.0)?;
+                    rms.merge(&run(v, None, &recs, &[(SETTLE_S, f64::INFINITY)])?.0[0]);
+                }
+                let r = rms.rms().map(|v| v / DEG);
+                parts.push(format!(
+                    "`mag_residual_std_ut = {label}`: NEES 60-{NEES_S} s mean {:.2}, inside \
+                     at {:.0} %; RMS roll / pitch / yaw {:.3} / {:.3} / {:.3} deg",
+                    w.iter().sum::<f64>() / w.len() as f64,
+                    100.0 * inside / w.len() as f64,
+                    r[0],
+                    r[1],
+                    r[2]
+                ));
+            }
+            let _ = writeln!(
+                md,
+                "With a calibration residual of {MAG_RESIDUAL_UT} uT per sensor axis in the \
+                 magnetometer (drawn per seed; same seeds): {}.\n",
+                parts.join("; ")
+            );
+        }
         charts.push(Chart {
             title: format!("{name}: total attitude error, seed 1"),
             x_label: "time (s)".into(),

@@ -142,6 +142,8 @@ pub struct Simulator {
     q: Quat,
     t_prev: f64,
     mag_hold: ([i16; 3], bool, Vec3),
+    /// The magnetometer's constant field error for this seed, uT, sensor axes.
+    mag_residual: Vec3,
     /// Frames until the next fresh magnetometer sample (fresh when 0, i.e. k mod divider == 0).
     mag_countdown: u8,
     /// The platform effects' state (`effects.rs`); `None` when every effect is off, and
@@ -255,6 +257,10 @@ impl Simulator {
             quant: vec![[AngleQuantizer::default(); 3]; model.n_gyros],
             accel_stream: Stream::new(seed, stream_id::ACCEL),
             mag_stream: Stream::new(seed, stream_id::MAG),
+            mag_residual: {
+                let mut s = Stream::new(seed, stream_id::MAG_RESIDUAL);
+                std::array::from_fn(|_| model.mag_residual_std_ut * s.normal())
+            },
             drop_stream: Stream::new(seed, stream_id::DROP),
             white: [[0.0; 3]; MAX_GYROS],
             k: 0,
@@ -451,6 +457,7 @@ impl Simulator {
             for d in m.mag_anomalies.iter().filter(|d| d.active(t)) {
                 b = math::add(&b, &d.value);
             }
+            b = math::add(&b, &self.mag_residual);
             let mut counts = [0i16; 3];
             let mut sat = false;
             for a in 0..3 {

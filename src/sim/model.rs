@@ -151,6 +151,8 @@ pub struct SimModel {
     pub mag_scale_ut_per_count: f64,
     /// Magnetometer noise, std per fresh sample, uT.
     pub mag_noise_std_ut: f64,
+    /// Std per axis of the per-seed constant field error, uT.
+    pub mag_residual_std_ut: f64,
     pub gravity_m_s2: f64,
     /// Local field in ENU, uT.
     pub mag_field_n_ut: Vec3,
@@ -543,6 +545,7 @@ impl SimParams {
             * STANDARD_GRAVITY
             * rate.sqrt();
         let mag_noise = non_negative("simulator.mag_noise_ut", p.mag_noise_ut)?;
+        let mag_residual = non_negative("simulator.mag_residual_ut", p.mag_residual_ut)?;
 
         let temp = finite("simulator.temperature_c", p.temperature_c)?;
         let temp_amp = non_negative(
@@ -624,6 +627,7 @@ impl SimParams {
             accel_noise_std_m_s2: accel_noise,
             mag_scale_ut_per_count: f64::from((mag_fs / I16_FULL_SCALE) as f32),
             mag_noise_std_ut: mag_noise,
+            mag_residual_std_ut: mag_residual,
             gravity_m_s2: gravity,
             mag_field_n_ut,
             q0,

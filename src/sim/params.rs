@@ -75,6 +75,9 @@ pub struct SimParams {
     pub accel_noise_ug_per_sqrt_hz: f64,
     /// Magnetometer noise, std per fresh sample and axis, uT. Default 0.3.
     pub mag_noise_ut: f64,
+    /// A constant field error in the sensor axes (what a hard- and soft-iron calibration
+    /// leaves), drawn per seed with this std per axis, uT. Default 0.
+    pub mag_residual_ut: f64,
     /// Local gravity, m/s^2 (the accelerometer at rest reads +g up). Default 9.80665.
     pub gravity_m_s2: f64,
     /// Total intensity of the local magnetic field, uT. Default 50.
@@ -172,6 +175,7 @@ impl Default for SimParams {
             temperature_period_s: 3600.0,
             accel_noise_ug_per_sqrt_hz: 100.0,
             mag_noise_ut: 0.3,
+            mag_residual_ut: 0.0,
             gravity_m_s2: crate::estimation::units::STANDARD_GRAVITY,
             mag_intensity_ut: 50.0,
             mag_dip_deg: 60.0,

@@ -120,6 +120,8 @@ pub mod stream_id {
     pub const LINEAR: u64 = 11;
     /// Outlier bursts.
     pub const OUTLIERS: u64 = 12;
+    /// The magnetometer's constant calibration residual.
+    pub const MAG_RESIDUAL: u64 = 13;
 }
 
 /// One substream: uniform and standard normal draws.

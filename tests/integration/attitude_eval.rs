@@ -207,6 +207,7 @@ fn matched(sc: &Scenario, arw: f64, rrw: f64) -> vgyro::estimation::attitude::At
     s.gyro_bias_random_walk_rad_s_per_sqrt_s = rrw;
     s.accel_noise_std_m_s2 = sc.model.accel_noise_std_m_s2;
     s.mag_noise_std_ut = sc.model.mag_noise_std_ut;
+    s.mag_residual_std_ut = sc.model.mag_residual_std_ut;
     s.gyro_noise_density_rad_per_sqrt_s = arw;
     s
 }
@@ -281,6 +282,33 @@ fn the_reported_attitude_covariance_is_consistent_on_the_quadrotor_and_hand_held
         println!("{name}: ANEES3 60-120 s mean {mean:.2}, inside [{lo:.2}, {hi:.2}] {inside:.2}");
         assert!(mean >= lo && mean <= hi, "{name}: mean ANEES {mean}");
         assert!(inside >= 0.6, "{name}: inside on {inside}");
+    }
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore)]
+fn a_considered_magnetometer_residual_keeps_the_attitude_covariance_honest() {
+    // A calibration leaves a constant field error in the sensor axes (0.5 uT per axis
+    // here, drawn per seed). Taken for white noise it averages out and the heading is
+    // reported far surer than it is; considered (`mag_residual_std_ut`, update.rs "The
+    // magnetometer's residual") the reported covariance covers it. The mean NEES over the
+    // second minute: inside the 95 % bounds when told, above them when not.
+    const RUNS: usize = 24;
+    let (lo, hi) = harness::anees_bounds(RUNS, 3, 0.95);
+    for name in ["vehicle", "handheld"] {
+        let mut sc = Scenario::load(name).unwrap();
+        sc.model.mag_residual_std_ut = 0.5;
+        let mean = |st| {
+            let a = harness::attitude_anees(&sc, st, RUNS, 120).unwrap();
+            a[60..].iter().sum::<f64>() / 60.0
+        };
+        let untold = mean(sc.attitude);
+        let mut told = sc.attitude;
+        told.mag_residual_std_ut = 0.5;
+        let told = mean(told);
+        println!("{name}: ANEES3 60-120 s, residual untold {untold:.2}, told {told:.2}");
+        assert!(untold > hi, "{name}: untold {untold}");
+        assert!(told >= lo && told <= hi, "{name}: told {told}");
     }
 }
 

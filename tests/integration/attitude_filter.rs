@@ -475,6 +475,8 @@ fn base_case(seed: u64, motion: MotionParams, seconds: f64) -> Case {
     settings.initial_bias_std_rad_s = bias0;
     settings.accel_noise_std_m_s2 = 100e-6 * G * 200f64.sqrt();
     settings.mag_noise_std_ut = 0.3;
+    // The simulated field has no calibration residual.
+    settings.mag_residual_std_ut = 0.0;
     settings.initial_tilt_std_deg = 1.0;
     settings.initial_yaw_std_deg = 3.0;
     settings.initial_attitude = InitialAttitude::Triad { averaging_s: 1.0 };

@@ -406,6 +406,46 @@ fn magnetometer_reproduces_intensity_dip_and_declination() {
 }
 
 #[test]
+fn the_magnetometer_residual_is_constant_per_seed_and_moves_no_other_draw() {
+    // Static, no noise: the reading minus the ideal field is the residual, the same in
+    // every sample of a seed, different between seeds, of the given size; every other
+    // channel is what it is without it (its own substream).
+    let clean = SimParams {
+        mag_noise_ut: 0.0,
+        ..SimParams::default()
+    };
+    let with = SimParams {
+        mag_residual_ut: 0.5,
+        ..clean.clone()
+    };
+    let mut residuals = Vec::new();
+    for seed in 0..200u64 {
+        let run_of = |p: &SimParams| {
+            let p = SimParams { seed, ..p.clone() };
+            run(&mut sim(&p, 1), 40)
+        };
+        let (a, b) = (run_of(&clean), run_of(&with));
+        let d0: Vec<f64> = (0..3).map(|i| b[0].mag_ut[i] - a[0].mag_ut[i]).collect();
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.gyro_rad_s, y.gyro_rad_s);
+            assert_eq!(x.accel_m_s2, y.accel_m_s2);
+            for i in 0..3 {
+                assert!((y.mag_ut[i] - x.mag_ut[i] - d0[i]).abs() < 1e-12);
+            }
+        }
+        residuals.extend(d0);
+    }
+    let n = residuals.len() as f64;
+    let std = (residuals.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+    // 600 draws: the std's standard error is 0.5 / sqrt(1200) = 0.014 uT.
+    assert!(
+        (std - 0.5).abs() < 5.0 * 0.5 / (2.0 * n).sqrt(),
+        "std {std}"
+    );
+    assert!(residuals[0] != residuals[3]);
+}
+
+#[test]
 fn saturation_clips_and_sets_the_bit_of_that_gyro_only() {
     let p = SimParams {
         motion: steps(vec![step(0.0, 1.0, "z", 300.0)]),

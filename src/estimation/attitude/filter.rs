@@ -42,10 +42,12 @@
 use super::adapt::{Scales, Transported};
 use super::output::{AttitudeCounters, AttitudeFlags, AttitudeOutput};
 use crate::estimation::math::{self, Mat3, Quat, Vec3};
-use nalgebra::{Matrix3, Matrix6};
+use nalgebra::{Matrix3, Matrix6, SMatrix};
 
 /// The 6x6 error covariance (nalgebra, on the stack): `dtheta` body axes then `db`.
 pub type Mat6 = Matrix6<f64>;
+/// A 6 x 3 block: the error's cross-covariance with the magnetometer's residual.
+pub type Mat6x3 = SMatrix<f64, 6, 3>;
 use super::settings::{AttitudeError, AttitudeSettings, Derived};
 use super::triad;
 
@@ -67,6 +69,12 @@ pub struct AttitudeFilter {
     /// until then it equals `p`, and `p` is reported (no second propagation).
     pub(super) p_rep: Mat6,
     pub(super) rep_apart: bool,
+    /// `E[e c']` of the error with the magnetometer's constant residual `c` (`update.rs`,
+    /// "The magnetometer's residual"), for `p` and for `p_rep`; zero until the first
+    /// magnetometer update with `mag_residual_std_ut > 0` (`xc_live`).
+    pub(super) p_xc: Mat6x3,
+    pub(super) p_rep_xc: Mat6x3,
+    pub(super) xc_live: bool,
     pub(super) initialised: bool,
     pub(super) rate: Vec3,
     pub(super) flags: AttitudeFlags,
@@ -167,6 +175,9 @@ impl AttitudeFilter {
             p: Mat6::zeros(),
             p_rep: Mat6::zeros(),
             rep_apart: false,
+            p_xc: Mat6x3::zeros(),
+            p_rep_xc: Mat6x3::zeros(),
+            xc_live: false,
             initialised: false,
             rate: [0.0; 3],
             flags: AttitudeFlags::NONE,
@@ -200,6 +211,9 @@ impl AttitudeFilter {
         self.p = self.initial_covariance(&math::IDENTITY_Q, self.d.tilt_var, self.d.yaw_var);
         self.p_rep = self.p;
         self.rep_apart = false;
+        self.p_xc = Mat6x3::zeros();
+        self.p_rep_xc = Mat6x3::zeros();
+        self.xc_live = false;
         if let Some(q0) = self.d.q0 {
             self.start_at(q0);
         }
@@ -247,6 +261,10 @@ impl AttitudeFilter {
                 }
             }
         }
+        // The new attitude is not correlated with the residual (an approximation where
+        // the start used the magnetometer: a TRIAD's yaw carries the residual's share).
+        self.p_xc.fixed_view_mut::<3, 3>(0, 0).fill(0.0);
+        self.p_rep_xc.fixed_view_mut::<3, 3>(0, 0).fill(0.0);
         self.initialised = true;
         self.since_accel_s = 0.0;
         self.since_mag_s = 0.0;
@@ -397,6 +415,17 @@ impl AttitudeFilter {
         self.p = propagate(&self.p);
         if self.rep_apart {
             self.p_rep = propagate(&self.p_rep);
+        }
+        if self.xc_live {
+            // The residual is constant: `P_xc <- Phi P_xc`.
+            let cross = |x: &Mat6x3| {
+                let top = a * x.fixed_view::<3, 3>(0, 0) + g * x.fixed_view::<3, 3>(3, 0);
+                let mut out = *x;
+                out.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
+                out
+            };
+            self.p_xc = cross(&self.p_xc);
+            self.p_rep_xc = cross(&self.p_rep_xc);
         }
         self.since_accel_s += dt;
         self.since_mag_s += dt;

@@ -1,8 +1,9 @@
 //! Numerical Jacobians (central differences, step 1e-6) of the filter's linear models
 //! against the nonlinear functions they linearise.
 
+use super::filter::Mat6x3;
 use super::filter::{propagated_covariance, right_jacobian, transition, transition_blocks, Mat6};
-use super::update::{heading_h, heading_innovation, joseph, vector_h};
+use super::update::{heading_h, heading_hc, heading_innovation, joseph, schmidt, vector_h};
 use crate::estimation::math::{self, Quat, Vec3};
 
 const EPS: f64 = 1e-6;
@@ -150,6 +151,87 @@ fn vector_h_matches_the_finite_difference_of_the_measurement() {
         for row in &h {
             assert_eq!(&row[3..], &[0.0; 3]);
         }
+    }
+}
+
+/// The consider update against the dense augmented state `[dtheta, db, c]` (9), whose
+/// Joseph form with the gain `[K; 0]` (the residual never corrected) is the definition.
+#[test]
+fn schmidt_update_equals_the_dense_augmented_joseph_form() {
+    use nalgebra::SMatrix;
+    // A dense covariance whose residual block is sigma_c^2 I (an algebraic identity: the
+    // test does not need it positive definite).
+    let c_var = 2.0;
+    let l = SMatrix::<f64, 9, 9>::from_fn(|i, j| ((i * 5 + j * 7 + 3) as f64 * 0.31).sin());
+    let mut pa = l * l.transpose() * 0.1 + SMatrix::<f64, 9, 9>::identity();
+    pa.fixed_view_mut::<3, 3>(6, 6)
+        .copy_from(&(nalgebra::Matrix3::identity() * c_var));
+    let p: Mat6 = pa.fixed_view::<6, 6>(0, 0).into_owned();
+    let p_xc: Mat6x3 = pa.fixed_view::<6, 3>(0, 6).into_owned();
+    let h = vector_h(&[20.0, 15.0, -40.0]);
+    let ht = SMatrix::<f64, 3, 3>::from_fn(|i, j| h[i][j]);
+    let k = SMatrix::<f64, 6, 3>::from_fn(|i, j| 0.003 * ((i + 3 * j) as f64).cos());
+    let r = SMatrix::<f64, 3, 3>::identity() * 0.09;
+    for hc in [None, Some(SMatrix::<f64, 3, 3>::identity())] {
+        let mut ha = SMatrix::<f64, 3, 9>::zeros();
+        ha.fixed_view_mut::<3, 3>(0, 0).copy_from(&ht);
+        if let Some(hc) = &hc {
+            ha.fixed_view_mut::<3, 3>(0, 6).copy_from(hc);
+        }
+        let mut ka = SMatrix::<f64, 9, 3>::zeros();
+        ka.fixed_view_mut::<6, 3>(0, 0).copy_from(&k);
+        let a = SMatrix::<f64, 9, 9>::identity() - ka * ha;
+        let want = a * pa * a.transpose() + ka * r * ka.transpose();
+        let (got_p, got_xc) = schmidt(&p, &p_xc, &k, &ht, hc.as_ref(), &r, c_var);
+        let scale = want.amax();
+        assert!((want.fixed_view::<6, 6>(0, 0) - got_p).amax() <= 1e-12 * scale);
+        assert!((want.fixed_view::<6, 3>(0, 6) - got_xc).amax() <= 1e-12 * scale);
+        // The residual's block is untouched by a gain that does not correct it.
+        assert!(
+            (want.fixed_view::<3, 3>(6, 6) - pa.fixed_view::<3, 3>(6, 6)).amax() <= 1e-12 * scale
+        );
+    }
+    // The Schmidt gain K = (P H' + P_xc H_c') S^-1 is the 6 x M block of the augmented
+    // optimal gain Pa Ha' (Ha Pa Ha' + R)^-1.
+    let mut ha = SMatrix::<f64, 3, 9>::zeros();
+    ha.fixed_view_mut::<3, 3>(0, 0).copy_from(&ht);
+    ha.fixed_view_mut::<3, 3>(0, 6)
+        .copy_from(&SMatrix::<f64, 3, 3>::identity());
+    let s = ha * pa * ha.transpose() + r;
+    let ka = pa * ha.transpose() * s.try_inverse().unwrap();
+    let pht = p.fixed_view::<6, 3>(0, 0) * ht.transpose() + p_xc;
+    let s2 = ht * pht.fixed_view::<3, 3>(0, 0)
+        + (ht * p_xc.fixed_view::<3, 3>(0, 0)).transpose()
+        + SMatrix::<f64, 3, 3>::identity() * c_var
+        + r;
+    let k2 = pht * s2.try_inverse().unwrap();
+    assert!((ka.fixed_view::<6, 3>(0, 0) - k2).amax() <= 1e-12 * ka.amax());
+}
+
+#[test]
+fn heading_hc_matches_the_finite_difference_of_the_heading_innovation() {
+    let q = q_hat();
+    let c_hat = math::to_dcm(&q);
+    let (i, d) = (60f64.to_radians(), 10f64.to_radians());
+    let r = [
+        50.0 * i.cos() * d.sin(),
+        50.0 * i.cos() * d.cos(),
+        -50.0 * i.sin(),
+    ];
+    let y_hat = math::mat_t_vec(&c_hat, &r);
+    let hc = heading_hc(&c_hat, &r);
+    for j in 0..3 {
+        let mut dp = y_hat;
+        dp[j] += 1e-4;
+        let mut dm = y_hat;
+        dm[j] -= 1e-4;
+        let num =
+            (heading_innovation(&c_hat, &dp, &r) - heading_innovation(&c_hat, &dm, &r)) / 2e-4;
+        assert!(
+            (num - hc[(0, j)]).abs() < 1e-9,
+            "hc[{j}] {} vs {num}",
+            hc[(0, j)]
+        );
     }
 }
 

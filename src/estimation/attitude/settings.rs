@@ -80,6 +80,12 @@ pub struct AttitudeSettings {
     pub mag_dip_gate_deg: f64,
     /// Probability of the magnetometer's chi-square gate (1 dof heading-only, 3 dof full).
     pub mag_gate_probability: f64,
+    /// Std per sensor axis of the magnetometer's constant calibration residual (the hard
+    /// iron a calibration leaves, in the calibrated field), uT. Not estimated: the filter
+    /// carries its cross-covariance with the error (a Schmidt consider parameter,
+    /// `update.rs`, "The magnetometer's residual"), so the heading it reports is no surer
+    /// than the field is known. 0: the field is exact.
+    pub mag_residual_std_ut: f64,
     /// `true` (default): the magnetometer corrects yaw only (a scalar heading innovation,
     /// gain restricted to rotations about the vertical); `false`: full 3D vector update.
     pub mag_heading_only: bool,
@@ -122,8 +128,16 @@ impl AttitudeSettings {
     ///   linear acceleration; with vibration the gate widens with the measured spread
     ///   (`sqrt(chi2_1(0.999)) = 3.3` sigma) so that it keeps rejecting only outliers;
     /// - gates at probability 0.999: one good reading in a thousand refused;
-    /// - a 0.3 uT magnetometer (inflated to 0.5 uT for residual calibration error), the
-    ///   simulator's default field (50 uT, dip 60 deg, declination 0): set the local field;
+    /// - a 0.3 uT magnetometer (inflated to 0.5 uT for the residuals that vary with the
+    ///   attitude), the simulator's default field (50 uT, dip 60 deg, declination 0): set
+    ///   the local field;
+    /// - `mag_residual_std_ut = 0.5`: 1 % of a 50 uT field left constant in the sensor axes
+    ///   after a hard- and soft-iron calibration (such as Gebre-Egziabher, Elkaim, Powell
+    ///   and Parkinson, "Calibration of strapdown magnetometers in magnetic field domain",
+    ///   J. Aerospace Engineering 19(2), 2006), about 1 deg of heading at dip 60 deg: an
+    ///   assumed order of magnitude, not a measured one; set it from your calibration's
+    ///   residual. With it at 0, a residual of that size sent the attitude NEES of the
+    ///   simulated vehicle and hand-held to 16-30 (`docs/attitude/DISCUSSION.md`);
     /// - `initial_tilt_std_deg`, `initial_yaw_std_deg`: for [`InitialAttitude::Quaternion`],
     ///   `set_attitude` and the recoveries; the automatic start computes its tilt variance
     ///   from the data, and its yaw variance without a magnetometer is an unknown angle's.
@@ -139,6 +153,7 @@ impl AttitudeSettings {
         accel_norm_gate_m_s2: 0.5,
         accel_gate_probability: 0.999,
         mag_noise_std_ut: 0.5,
+        mag_residual_std_ut: 0.0,
         mag_norm_gate_ut: 10.0,
         mag_dip_gate_deg: 10.0,
         mag_gate_probability: 0.999,
@@ -210,6 +225,8 @@ pub(super) struct Derived {
     pub accel_norm_sigmas: f64,
     pub accel_tau_s: f64,
     pub mag_var: f64,
+    /// `mag_residual_std_ut^2`, uT^2 per axis.
+    pub mag_residual_var: f64,
     pub mag_gate: f64,
     pub dip_gate_rad: f64,
     pub mag_chi2_1: f64,
@@ -271,6 +288,7 @@ impl AttitudeSettings {
         )?;
         let pa = probability("accel_gate_probability", self.accel_gate_probability)?;
         let sm = positive("mag_noise_std_ut", self.mag_noise_std_ut)?;
+        let sc = non_negative("mag_residual_std_ut", self.mag_residual_std_ut)?;
         let gm = positive("mag_norm_gate_ut", self.mag_norm_gate_ut)?;
         let gd = positive("mag_dip_gate_deg", self.mag_dip_gate_deg)? * DEG;
         let pm = probability("mag_gate_probability", self.mag_gate_probability)?;
@@ -332,6 +350,7 @@ impl AttitudeSettings {
             accel_norm_sigmas: chi2_quantile(pa, 1.0).sqrt(),
             accel_tau_s: tau_a,
             mag_var: sm * sm,
+            mag_residual_var: sc * sc,
             mag_gate: gm,
             dip_gate_rad: gd,
             mag_chi2_1: chi2_quantile(pm, 1.0),

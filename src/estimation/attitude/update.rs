@@ -58,6 +58,35 @@
 //! statistics have a fit (4 s of readings) `v = r_d`, and for about one long window (128 s)
 //! they underestimate errors slower than the readings seen so far.
 //!
+//! # The magnetometer's residual
+//!
+//! A calibration leaves part of the hard and soft iron behind: a field error `c` that is
+//! constant in the sensor axes, `m_cal = C(q)' r + c + v`. Treated as white noise it
+//! would average out over the hundreds of readings of the filter's time scale, and the
+//! reported heading would be as sure as the noise allows while being wrong by
+//! `|c_h| / |r_h|` (1 deg for 0.5 uT of a 25 uT horizontal field). `c` is not estimated (it
+//! is observable only through turns, and a wrong estimate of it would bias the heading):
+//! it is a consider parameter (Schmidt, "Application of state-space methods to navigation
+//! problems", Advances in Control Systems 3, 1966; Brown and Hwang, "Introduction to
+//! Random Signals and Applied Kalman Filtering", 4th ed., 2012, section 9.4), with
+//! `P_cc = sigma_c^2 I` fixed and the cross-covariance `P_xc` (6 x 3) carried:
+//!
+//! ```text
+//! predict:  P_xc <- Phi P_xc
+//! update:   z = H x + H_c c + v,  H_c = I (vector) or h_c' = [r_y, -r_x, 0] C(q_hat) / |r_h|^2 (heading)
+//!           S = H P H' + H P_xc H_c' + H_c P_xc' H' + sigma_c^2 H_c H_c' + R
+//!           K = (P H' + P_xc H_c') S^-1   (then restricted, heading-only), A = I - K H
+//!           P    <- A P A' - A P_xc H_c' K' - K H_c P_xc' A' + K (sigma_c^2 H_c H_c' + R) K'
+//!           P_xc <- A P_xc - sigma_c^2 K H_c
+//! ```
+//!
+//! The first line of the update is the Joseph form with `R + sigma_c^2 H_c H_c'` less the
+//! two cross terms, right for any gain (the restricted one included); the accelerometer
+//! (`H_c = 0`) only moves `P_xc` by `A`. With `sigma_c = 0` the cross-covariance stays zero
+//! and the filter is the one without it. `P_rep` carries its own `P_xc` the same way with
+//! the same gain. The cross-covariance is tested against the dense augmented 9-state form
+//! below.
+//!
 //! Gates, in order: invalid (non-finite, zero), then the attitude-independent norm test,
 //! then (magnetometer) the dip of `v` against the reference dip, then the chi-square test of
 //! `nis = nu' S^-1 nu`. Recovery: past `recovery_timeout_s` without an accepted update, a
@@ -70,7 +99,7 @@
 // Matrix code indexed as the equations are written (P[i][j], K[i][m] H[m][j]).
 #![allow(clippy::needless_range_loop)]
 
-use super::filter::{symmetrized, Mat6};
+use super::filter::{symmetrized, Mat6, Mat6x3};
 use super::filter::{AttitudeFilter, TIME_TOLERANCE_S};
 use super::output::{AttitudeFlags, UpdateOutcome};
 use crate::estimation::math::{self, Mat3, Vec3};
@@ -202,16 +231,19 @@ impl AttitudeFilter {
         let r = self.d.r_m;
         let rh2 = r[0] * r[0] + r[1] * r[1];
         let z = heading_innovation(&c, &m, &r);
+        let consider = self.d.mag_residual_var > 0.0;
         let result = if self.settings.mag_heading_only {
             let h = [heading_h(&c, &r)];
             let up = c[2];
             let rr = [[self.d.mag_var / rh2]];
-            self.correct(&[z], &h, &rr, self.d.mag_chi2_1, Some(up))
+            let hc = consider.then(|| heading_hc(&c, &r));
+            self.correct(&[z], &h, &rr, self.d.mag_chi2_1, Some(up), hc)
         } else {
             let y_hat = math::mat_t_vec(&c, &r);
             let nu = math::sub(&m, &y_hat);
             let rr = diag3(self.d.mag_var);
-            self.correct(&nu, &vector_h(&y_hat), &rr, self.d.mag_chi2_3, None)
+            let hc = consider.then(SMatrix::<f64, 3, 3>::identity);
+            self.correct(&nu, &vector_h(&y_hat), &rr, self.d.mag_chi2_3, None, hc)
         };
         match result {
             Ok(nis) => {
@@ -265,8 +297,9 @@ impl AttitudeFilter {
     }
 
     /// Gated Joseph-form update with innovation `nu`, `H` (M x 6), `R` (M x M); with
-    /// `up = Some(c)` the attitude gain is restricted to rotations about the body vector `c`.
-    /// Returns the NIS.
+    /// `up = Some(c)` the attitude gain is restricted to rotations about the body vector `c`;
+    /// `hc`: the innovation's sensitivity to the magnetometer's residual (M x 3), if it is
+    /// considered. Returns the NIS.
     fn correct<const M: usize>(
         &mut self,
         nu: &[f64; M],
@@ -274,8 +307,9 @@ impl AttitudeFilter {
         r: &[[f64; M]; M],
         chi2: f64,
         up: Option<Vec3>,
+        hc: Option<SMatrix<f64, M, 3>>,
     ) -> Result<f64, Refused> {
-        self.correct_with(nu, h, r, r, chi2, up, Report::AsUpdate)
+        self.correct_with(nu, h, r, r, chi2, up, hc, Report::AsUpdate)
     }
 
     /// As [`correct`](Self::correct) without the gain restriction, gated with `r_gate`
@@ -289,11 +323,21 @@ impl AttitudeFilter {
         r_upd: &[[f64; M]; M],
         chi2: f64,
     ) -> Result<f64, Refused> {
-        self.correct_with(nu, h, r_gate, r_upd, chi2, None, Report::AccelMeasured)
+        self.correct_with(
+            nu,
+            h,
+            r_gate,
+            r_upd,
+            chi2,
+            None,
+            None,
+            Report::AccelMeasured,
+        )
     }
 
-    // The two noise matrices, the gate, the gain restriction and the reported noise are
-    // each one of the update's own choices; a struct for them would be built per call.
+    // The two noise matrices, the gate, the gain restriction, the residual's sensitivity
+    // and the reported noise are each one of the update's own choices; a struct for them
+    // would be built per call.
     #[allow(clippy::too_many_arguments)]
     fn correct_with<const M: usize>(
         &mut self,
@@ -303,6 +347,7 @@ impl AttitudeFilter {
         r: &[[f64; M]; M],
         chi2: f64,
         up: Option<Vec3>,
+        hc: Option<SMatrix<f64, M, 3>>,
         report: Report,
     ) -> Result<f64, Refused> {
         let nu = SVector::<f64, M>::from(*nu);
@@ -310,9 +355,18 @@ impl AttitudeFilter {
         debug_assert!(h.iter().all(|row| row[3..].iter().all(|&v| v == 0.0)));
         let ht = SMatrix::<f64, M, 3>::from_fn(|i, j| h[i][j]);
         let na_r = |r: &[[f64; M]; M]| SMatrix::<f64, M, M>::from_fn(|i, j| r[i][j]);
-        // P H' = P[:, 0..3] H_t' (6 x M) and S = H P H' + R.
-        let pht = self.p.fixed_view::<6, 3>(0, 0) * ht.transpose();
-        let hph = ht * pht.fixed_view::<3, M>(0, 0);
+        // P H' = P[:, 0..3] H_t' (6 x M) and S = H P H' + R; with the residual considered,
+        // P H' + P_xc H_c' and S = H (P H' + P_xc H_c') + H_c P_xc' H' + sigma_c^2 H_c H_c' + R.
+        let c_var = self.d.mag_residual_var;
+        let mut pht = self.p.fixed_view::<6, 3>(0, 0) * ht.transpose();
+        let mut hph = ht * pht.fixed_view::<3, M>(0, 0);
+        if let Some(hc) = &hc {
+            self.xc_live = true;
+            let pxc_hc = self.p_xc * hc.transpose();
+            let cross = ht * pxc_hc.fixed_view::<3, M>(0, 0);
+            pht += pxc_hc;
+            hph += cross + cross.transpose() + hc * hc.transpose() * c_var;
+        }
         let chol = Cholesky::new(hph + na_r(r_gate)).ok_or(Refused::Singular)?;
         let nis = nu.dot(&chol.solve(&nu));
         if !nis.is_finite() {
@@ -350,10 +404,19 @@ impl AttitudeFilter {
             self.p_rep = self.p;
             self.rep_apart = true;
         }
-        if self.rep_apart {
-            self.p_rep = joseph(&self.p_rep, &k, &ht, &r_rep);
+        if self.xc_live {
+            let hc = hc.as_ref();
+            if self.rep_apart {
+                (self.p_rep, self.p_rep_xc) =
+                    schmidt(&self.p_rep, &self.p_rep_xc, &k, &ht, hc, &r_rep, c_var);
+            }
+            (self.p, self.p_xc) = schmidt(&self.p, &self.p_xc, &k, &ht, hc, &r, c_var);
+        } else {
+            if self.rep_apart {
+                self.p_rep = joseph(&self.p_rep, &k, &ht, &r_rep);
+            }
+            self.p = joseph(&self.p, &k, &ht, &r);
         }
-        self.p = joseph(&self.p, &k, &ht, &r);
         self.inject(&dx);
         Ok(nis)
     }
@@ -370,6 +433,13 @@ impl AttitudeFilter {
         self.p = reset_covariance(&self.p, &dtheta);
         if self.rep_apart {
             self.p_rep = reset_covariance(&self.p_rep, &dtheta);
+        }
+        if self.xc_live {
+            let g = nalgebra::Matrix3::identity() - math::na_vec(&dtheta).cross_matrix() * 0.5;
+            for x in [&mut self.p_xc, &mut self.p_rep_xc] {
+                let top = g * x.fixed_view::<3, 3>(0, 0);
+                x.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
+            }
         }
     }
 
@@ -452,6 +522,16 @@ impl AttitudeFilter {
         if self.rep_apart {
             self.p_rep = reinit(&self.p_rep);
         }
+        // The realigned axes lose their correlation with the residual too.
+        let c = t.fixed_view::<3, 3>(0, 0).into_owned();
+        for x in [&mut self.p_xc, &mut self.p_rep_xc] {
+            let mut nav = c * x.fixed_view::<3, 3>(0, 0);
+            for (i, _) in axes.iter().enumerate().filter(|(_, on)| **on) {
+                nav.row_mut(i).fill(0.0);
+            }
+            x.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(c.transpose() * nav));
+        }
     }
 
     fn inject_rotation(&mut self, dtheta: &Vec3) {
@@ -472,6 +552,14 @@ pub(super) fn heading_h(c: &Mat3, r: &Vec3) -> [f64; 6] {
     let h_n = [-r[2] * r[0] / rh2, -r[2] * r[1] / rh2, 1.0];
     let hb = math::mat_t_vec(c, &h_n);
     [hb[0], hb[1], hb[2], 0.0, 0.0, 0.0]
+}
+
+/// `H_c = [r_y, -r_x, 0] C / |r_h|^2`: the heading innovation's sensitivity to a field
+/// error in the sensor axes (module doc, "The magnetometer's residual").
+pub(super) fn heading_hc(c: &Mat3, r: &Vec3) -> SMatrix<f64, 1, 3> {
+    let rh2 = r[0] * r[0] + r[1] * r[1];
+    let row = math::mat_t_vec(c, &[r[1] / rh2, -r[0] / rh2, 0.0]);
+    SMatrix::<f64, 1, 3>::new(row[0], row[1], row[2])
 }
 
 /// `H = [[y_hat x] 0]`.
@@ -498,6 +586,31 @@ pub(super) fn joseph<const M: usize>(
     let ap = p - l * p.fixed_view::<3, 6>(0, 0);
     let apa = ap - ap.fixed_view::<6, 3>(0, 0) * l.transpose();
     apa + k * r * k.transpose()
+}
+
+/// The update of `P` and `P_xc` with the magnetometer's residual considered (module doc,
+/// "The magnetometer's residual"), for any gain `K`; `hc = None`: the innovation does not
+/// see the residual (the accelerometer).
+pub(super) fn schmidt<const M: usize>(
+    p: &Mat6,
+    p_xc: &Mat6x3,
+    k: &SMatrix<f64, 6, M>,
+    ht: &SMatrix<f64, M, 3>,
+    hc: Option<&SMatrix<f64, M, 3>>,
+    r: &SMatrix<f64, M, M>,
+    c_var: f64,
+) -> (Mat6, Mat6x3) {
+    // A P_xc = P_xc - K H_t P_xc[0..3, :].
+    let a_pxc = p_xc - k * (ht * p_xc.fixed_view::<3, 3>(0, 0));
+    match hc {
+        None => (joseph(p, k, ht, r), a_pxc),
+        Some(hc) => {
+            let cross = a_pxc * hc.transpose() * k.transpose();
+            let r_all = r + hc * hc.transpose() * c_var;
+            let p = joseph(p, k, ht, &r_all) - cross - cross.transpose();
+            (symmetrized(&p), a_pxc - k * hc * c_var)
+        }
+    }
 }
 
 /// `G P G'`, `G = diag(I - [dtheta/2 x], I)`, symmetrised.

@@ -50,6 +50,7 @@ pub fn nees(dir: &Path, md: &mut String) -> Res<()> {
                 if matched {
                     st.accel_noise_std_m_s2 = sc.model.accel_noise_std_m_s2;
                     st.mag_noise_std_ut = sc.model.mag_noise_std_ut;
+                    st.mag_residual_std_ut = sc.model.mag_residual_std_ut;
                     st.gyro_noise_density_rad_per_sqrt_s = src.analysis().arw_rad_per_sqrt_s;
                     st.gyro_bias_random_walk_rad_s_per_sqrt_s =
                         src.analysis().rrw_rad_per_s_per_sqrt_s;

@@ -407,11 +407,13 @@ fn magnetometer_reproduces_intensity_dip_and_declination() {
 
 #[test]
 fn the_magnetometer_residual_is_constant_per_seed_and_moves_no_other_draw() {
-    // Static, no noise: the reading minus the ideal field is the residual, the same in
-    // every sample of a seed, different between seeds, of the given size; every other
-    // channel is what it is without it (its own substream).
+    // Turning, no noise: the reading minus the ideal field is the residual, the same in
+    // the sensor axes in every sample of a seed (added in any other frame it would turn
+    // with the board: 18 deg here), different between seeds, of the given size; every
+    // other channel is what it is without it (its own substream).
     let clean = SimParams {
         mag_noise_ut: 0.0,
+        motion: steps(vec![step(0.0, 1.0, "z", 90.0)]),
         ..SimParams::default()
     };
     let with = SimParams {

@@ -70,10 +70,10 @@ pub struct AttitudeFilter {
     pub(super) p_rep: Mat6,
     pub(super) rep_apart: bool,
     /// `E[e c']` of the error with the magnetometer's constant residual `c` (`update.rs`,
-    /// "The magnetometer's residual"), for `p` and for `p_rep`; zero until the first
-    /// magnetometer update with `mag_residual_std_ut > 0` (`xc_live`).
+    /// "The magnetometer's residual"); zero until the first accepted magnetometer update
+    /// with `mag_residual_std_ut > 0` (`xc_live`). One for `p` and `p_rep`: its recursion
+    /// holds only the gain, the models and the transition, which they share.
     pub(super) p_xc: Mat6x3,
-    pub(super) p_rep_xc: Mat6x3,
     pub(super) xc_live: bool,
     pub(super) initialised: bool,
     pub(super) rate: Vec3,
@@ -176,7 +176,6 @@ impl AttitudeFilter {
             p_rep: Mat6::zeros(),
             rep_apart: false,
             p_xc: Mat6x3::zeros(),
-            p_rep_xc: Mat6x3::zeros(),
             xc_live: false,
             initialised: false,
             rate: [0.0; 3],
@@ -212,7 +211,6 @@ impl AttitudeFilter {
         self.p_rep = self.p;
         self.rep_apart = false;
         self.p_xc = Mat6x3::zeros();
-        self.p_rep_xc = Mat6x3::zeros();
         self.xc_live = false;
         if let Some(q0) = self.d.q0 {
             self.start_at(q0);
@@ -264,7 +262,6 @@ impl AttitudeFilter {
         // The new attitude is not correlated with the residual (an approximation where
         // the start used the magnetometer: a TRIAD's yaw carries the residual's share).
         self.p_xc.fixed_view_mut::<3, 3>(0, 0).fill(0.0);
-        self.p_rep_xc.fixed_view_mut::<3, 3>(0, 0).fill(0.0);
         self.initialised = true;
         self.since_accel_s = 0.0;
         self.since_mag_s = 0.0;
@@ -417,15 +414,10 @@ impl AttitudeFilter {
             self.p_rep = propagate(&self.p_rep);
         }
         if self.xc_live {
-            // The residual is constant: `P_xc <- Phi P_xc`.
-            let cross = |x: &Mat6x3| {
-                let top = a * x.fixed_view::<3, 3>(0, 0) + g * x.fixed_view::<3, 3>(3, 0);
-                let mut out = *x;
-                out.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
-                out
-            };
-            self.p_xc = cross(&self.p_xc);
-            self.p_rep_xc = cross(&self.p_rep_xc);
+            // The residual is constant: `P_xc <- Phi P_xc` (the bias rows unchanged).
+            let x = &self.p_xc;
+            let top = a * x.fixed_view::<3, 3>(0, 0) + g * x.fixed_view::<3, 3>(3, 0);
+            self.p_xc.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
         }
         self.since_accel_s += dt;
         self.since_mag_s += dt;

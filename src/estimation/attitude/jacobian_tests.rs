@@ -186,10 +186,6 @@ fn schmidt_update_equals_the_dense_augmented_joseph_form() {
         let scale = want.amax();
         assert!((want.fixed_view::<6, 6>(0, 0) - got_p).amax() <= 1e-12 * scale);
         assert!((want.fixed_view::<6, 3>(0, 6) - got_xc).amax() <= 1e-12 * scale);
-        // The residual's block is untouched by a gain that does not correct it.
-        assert!(
-            (want.fixed_view::<3, 3>(6, 6) - pa.fixed_view::<3, 3>(6, 6)).amax() <= 1e-12 * scale
-        );
     }
     // The Schmidt gain K = (P H' + P_xc H_c') S^-1 is the 6 x M block of the augmented
     // optimal gain Pa Ha' (Ha Pa Ha' + R)^-1.
@@ -299,5 +295,140 @@ fn reset_jacobian_is_the_right_jacobian_to_first_order() {
             // G = I - [a/2 x] drops the |a|^2 / 6 term.
             assert!((num - g[i][j]).abs() < math::dot(&a, &a) / 6.0 + 1e-9);
         }
+    }
+}
+
+/// The filter's own consider path (gain, gate, restricted heading gain, update, reset,
+/// prediction of `P_xc`) against a dense 9-state reference `[dtheta, db, c]` run beside
+/// it on the same readings: the reference's gain is the 6 rows of `Pa Ha' S^-1` (the
+/// residual never corrected), restricted about Up for the heading, its update the 9-state
+/// Joseph form with `[K; 0]`, its reset `diag(I - [dtheta/2 x], I, I)`.
+#[test]
+fn the_filters_consider_path_equals_a_dense_nine_state_reference() {
+    use super::settings::{AttitudeSettings, InitialAttitude};
+    use super::AttitudeFilter;
+    use nalgebra::{Matrix3, SMatrix};
+    type M9 = SMatrix<f64, 9, 9>;
+    let c_var: f64 = 0.25;
+    let c_true = [0.4, -0.3, 0.2];
+    let omega = [0.2, -0.1, 0.3];
+    let dt = 0.005;
+    for heading_only in [true, false] {
+        let mut s = AttitudeSettings::DEFAULT;
+        s.mag_residual_std_ut = c_var.sqrt();
+        s.mag_heading_only = heading_only;
+        s.accel_adaptive = false;
+        s.initial_attitude = InitialAttitude::Quaternion { q: q_hat() };
+        let mut f = AttitudeFilter::new(s).unwrap();
+        let mut pa = M9::zeros();
+        pa.fixed_view_mut::<6, 6>(0, 0).copy_from(&f.p);
+        pa.fixed_view_mut::<3, 3>(6, 6)
+            .copy_from(&(Matrix3::identity() * c_var));
+        // The truth: 1 deg off the start, turning with the gyro's rate (no bias).
+        let mut q_true = math::qmul(&q_hat(), &math::qexp(&[0.012, -0.008, 0.015]));
+        let mut mag_updates = 0;
+        for step in 0..400 {
+            // Prediction.
+            let u = math::sub(&omega, &f.b);
+            let mut phi = M9::identity();
+            phi.fixed_view_mut::<6, 6>(0, 0)
+                .copy_from(&transition(&u, dt));
+            let (n2, k2) = (f.d.n2, f.d.k2);
+            let mut qd = M9::zeros();
+            for i in 0..3 {
+                qd[(i, i)] = n2 * dt + k2 * dt * dt * dt / 3.0;
+                qd[(i, i + 3)] = -k2 * dt * dt / 2.0;
+                qd[(i + 3, i)] = -k2 * dt * dt / 2.0;
+                qd[(i + 3, i + 3)] = k2 * dt;
+            }
+            pa = phi * pa * phi.transpose() + qd;
+            f.predict(dt, omega);
+            q_true = math::qmul(&q_true, &math::qexp(&math::scale(&omega, dt)));
+            let c_t = math::to_dcm(&q_true);
+            // One update of the reference with innovation nu, H_t, H_c, R.
+            fn reference<const M: usize>(
+                pa: &mut M9,
+                nu: &[f64; M],
+                ht: &SMatrix<f64, M, 3>,
+                hc: &SMatrix<f64, M, 3>,
+                r: &SMatrix<f64, M, M>,
+                up: Option<Vec3>,
+            ) {
+                let mut ha = SMatrix::<f64, M, 9>::zeros();
+                ha.fixed_view_mut::<M, 3>(0, 0).copy_from(ht);
+                ha.fixed_view_mut::<M, 3>(0, 6).copy_from(hc);
+                let s = ha * *pa * ha.transpose() + r;
+                let k9 = *pa * ha.transpose() * s.try_inverse().unwrap();
+                let mut ka = SMatrix::<f64, 9, M>::zeros();
+                ka.fixed_view_mut::<6, M>(0, 0)
+                    .copy_from(&k9.fixed_view::<6, M>(0, 0));
+                if let Some(c) = up {
+                    let c = math::na_vec(&c);
+                    for j in 0..M {
+                        let along = c.dot(&ka.fixed_view::<3, 1>(0, j));
+                        ka.fixed_view_mut::<3, 1>(0, j).copy_from(&(c * along));
+                    }
+                }
+                let a = M9::identity() - ka * ha;
+                *pa = a * *pa * a.transpose() + ka * r * ka.transpose();
+                let dx = ka * SMatrix::<f64, M, 1>::from_column_slice(nu);
+                let mut g = M9::identity();
+                let dtheta = math::na_vec(&[dx[0], dx[1], dx[2]]);
+                g.fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(&(Matrix3::identity() - dtheta.cross_matrix() * 0.5));
+                *pa = g * *pa * g.transpose();
+            }
+            let c = math::to_dcm(&f.q);
+            // Accelerometer (H_c = 0), every step.
+            let g_up = [0.0, 0.0, f.d.gravity];
+            let y_a = math::mat_t_vec(&c_t, &g_up);
+            let y_hat = math::mat_t_vec(&c, &g_up);
+            let h = vector_h(&y_hat);
+            let ht = SMatrix::<f64, 3, 3>::from_fn(|i, j| h[i][j]);
+            let r = SMatrix::<f64, 3, 3>::identity() * f.d.accel_var;
+            let nu = math::sub(&y_a, &y_hat);
+            reference(&mut pa, &nu, &ht, &SMatrix::zeros(), &r, None);
+            assert!(matches!(
+                f.update_accel(y_a),
+                super::UpdateOutcome::Accepted { .. }
+            ));
+            // Magnetometer, every other step.
+            if step % 2 == 0 {
+                let c = math::to_dcm(&f.q);
+                let rm = f.d.r_m;
+                let m = math::add(&math::mat_t_vec(&c_t, &rm), &c_true);
+                if heading_only {
+                    let rh2 = rm[0] * rm[0] + rm[1] * rm[1];
+                    let h = heading_h(&c, &rm);
+                    let ht = SMatrix::<f64, 1, 3>::new(h[0], h[1], h[2]);
+                    let z = heading_innovation(&c, &m, &rm);
+                    let r = SMatrix::<f64, 1, 1>::new(f.d.mag_var / rh2);
+                    reference(&mut pa, &[z], &ht, &heading_hc(&c, &rm), &r, Some(c[2]));
+                } else {
+                    let y_hat = math::mat_t_vec(&c, &rm);
+                    let h = vector_h(&y_hat);
+                    let ht = SMatrix::<f64, 3, 3>::from_fn(|i, j| h[i][j]);
+                    let r = SMatrix::<f64, 3, 3>::identity() * f.d.mag_var;
+                    let nu = math::sub(&m, &y_hat);
+                    reference(&mut pa, &nu, &ht, &SMatrix::identity(), &r, None);
+                }
+                assert!(matches!(
+                    f.update_mag(m),
+                    super::UpdateOutcome::Accepted { .. }
+                ));
+                mag_updates += 1;
+            }
+            let scale = pa.fixed_view::<6, 6>(0, 0).amax();
+            let dp = (pa.fixed_view::<6, 6>(0, 0) - f.p).amax();
+            let dxc = (pa.fixed_view::<6, 3>(0, 6) - f.p_xc).amax();
+            assert!(
+                dp <= 1e-9 * scale && dxc <= 1e-9 * scale,
+                "heading_only {heading_only}, step {step}: P off by {dp:e}, P_xc by {dxc:e} \
+                 (scale {scale:e})"
+            );
+        }
+        assert_eq!(mag_updates, 200);
+        // The residual did correlate with the error (the test exercised P_xc).
+        assert!(f.p_xc.amax() > 1e-3 * f.p.fixed_view::<3, 3>(0, 0).amax().sqrt() * c_var.sqrt());
     }
 }

@@ -131,13 +131,14 @@ impl AttitudeSettings {
     /// - a 0.3 uT magnetometer (inflated to 0.5 uT for the residuals that vary with the
     ///   attitude), the simulator's default field (50 uT, dip 60 deg, declination 0): set
     ///   the local field;
-    /// - `mag_residual_std_ut = 0.5`: 1 % of a 50 uT field left constant in the sensor axes
-    ///   after a hard- and soft-iron calibration (such as Gebre-Egziabher, Elkaim, Powell
-    ///   and Parkinson, "Calibration of strapdown magnetometers in magnetic field domain",
-    ///   J. Aerospace Engineering 19(2), 2006), about 1 deg of heading at dip 60 deg: an
-    ///   assumed order of magnitude, not a measured one; set it from your calibration's
-    ///   residual. With it at 0, a residual of that size sent the attitude NEES of the
-    ///   simulated vehicle and hand-held to 16-30 (`docs/attitude/DISCUSSION.md`);
+    /// - `mag_residual_std_ut = 0`: the field taken as exact, since a residual the data do
+    ///   not have costs accuracy (0.5 uT assumed on the clean simulated manoeuvre: yaw RMS
+    ///   0.024 -> 0.19 deg). Set it from your calibration's residual (after a hard- and
+    ///   soft-iron calibration such as Gebre-Egziabher, Elkaim, Powell and Parkinson,
+    ///   "Calibration of strapdown magnetometers in magnetic field domain", J. Aerospace
+    ///   Engineering 19(2), 2006): 0.5 uT, 1 % of a 50 uT field, is about 1 deg of heading
+    ///   at dip 60 deg. Left at 0 with 0.5 uT in the simulated field, the attitude NEES of
+    ///   the vehicle and the hand-held was 41 and 19 (`docs/attitude/DISCUSSION.md`);
     /// - `initial_tilt_std_deg`, `initial_yaw_std_deg`: for [`InitialAttitude::Quaternion`],
     ///   `set_attitude` and the recoveries; the automatic start computes its tilt variance
     ///   from the data, and its yaw variance without a magnetometer is an unknown angle's.

@@ -83,9 +83,10 @@
 //! The first line of the update is the Joseph form with `R + sigma_c^2 H_c H_c'` less the
 //! two cross terms, right for any gain (the restricted one included); the accelerometer
 //! (`H_c = 0`) only moves `P_xc` by `A`. With `sigma_c = 0` the cross-covariance stays zero
-//! and the filter is the one without it. `P_rep` carries its own `P_xc` the same way with
-//! the same gain. The cross-covariance is tested against the dense augmented 9-state form
-//! below.
+//! and the filter is the one without it. `P_rep` shares `P_xc`: its recursion holds only
+//! `K`, the models and the transition, which `P` and `P_rep` share (the accelerometer's
+//! reported noise enters `P_rep` alone). The update is tested against the dense augmented
+//! 9-state form, and the filter's own path against a 9-state reference run beside it.
 //!
 //! Gates, in order: invalid (non-finite, zero), then the attitude-independent norm test,
 //! then (magnetometer) the dip of `v` against the reference dip, then the chi-square test of
@@ -361,7 +362,6 @@ impl AttitudeFilter {
         let mut pht = self.p.fixed_view::<6, 3>(0, 0) * ht.transpose();
         let mut hph = ht * pht.fixed_view::<3, M>(0, 0);
         if let Some(hc) = &hc {
-            self.xc_live = true;
             let pxc_hc = self.p_xc * hc.transpose();
             let cross = ht * pxc_hc.fixed_view::<3, M>(0, 0);
             pht += pxc_hc;
@@ -375,6 +375,7 @@ impl AttitudeFilter {
         if nis > chi2 {
             return Err(Refused::Gate(nis));
         }
+        self.xc_live |= hc.is_some();
         let chol = if r == r_gate {
             chol
         } else {
@@ -407,8 +408,7 @@ impl AttitudeFilter {
         if self.xc_live {
             let hc = hc.as_ref();
             if self.rep_apart {
-                (self.p_rep, self.p_rep_xc) =
-                    schmidt(&self.p_rep, &self.p_rep_xc, &k, &ht, hc, &r_rep, c_var);
+                self.p_rep = schmidt(&self.p_rep, &self.p_xc, &k, &ht, hc, &r_rep, c_var).0;
             }
             (self.p, self.p_xc) = schmidt(&self.p, &self.p_xc, &k, &ht, hc, &r, c_var);
         } else {
@@ -436,10 +436,8 @@ impl AttitudeFilter {
         }
         if self.xc_live {
             let g = nalgebra::Matrix3::identity() - math::na_vec(&dtheta).cross_matrix() * 0.5;
-            for x in [&mut self.p_xc, &mut self.p_rep_xc] {
-                let top = g * x.fixed_view::<3, 3>(0, 0);
-                x.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
-            }
+            let top = g * self.p_xc.fixed_view::<3, 3>(0, 0);
+            self.p_xc.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
         }
     }
 
@@ -524,14 +522,13 @@ impl AttitudeFilter {
         }
         // The realigned axes lose their correlation with the residual too.
         let c = t.fixed_view::<3, 3>(0, 0).into_owned();
-        for x in [&mut self.p_xc, &mut self.p_rep_xc] {
-            let mut nav = c * x.fixed_view::<3, 3>(0, 0);
-            for (i, _) in axes.iter().enumerate().filter(|(_, on)| **on) {
-                nav.row_mut(i).fill(0.0);
-            }
-            x.fixed_view_mut::<3, 3>(0, 0)
-                .copy_from(&(c.transpose() * nav));
+        let mut nav = c * self.p_xc.fixed_view::<3, 3>(0, 0);
+        for (i, _) in axes.iter().enumerate().filter(|(_, on)| **on) {
+            nav.row_mut(i).fill(0.0);
         }
+        self.p_xc
+            .fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(c.transpose() * nav));
     }
 
     fn inject_rotation(&mut self, dtheta: &Vec3) {

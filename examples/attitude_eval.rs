@@ -581,37 +581,62 @@ fn platforms(dir: &Path, md: &mut String) -> Res<()> {
         );
         if sc.model.effects.magnetometer {
             // The same platform with a calibration residual in its magnetometer (0.5 uT
-            // per sensor axis, drawn per seed), the filter told nothing of it and told it
-            // (`mag_residual_std_ut`, update.rs "The magnetometer's residual").
-            let mut with_residual = sc.clone();
-            with_residual.model.mag_residual_std_ut = MAG_RESIDUAL_UT;
-            let mut told = with_residual.clone();
+            // per sensor axis, drawn per seed): the MEKF told nothing of it, told it
+            // (`mag_residual_std_ut`, update.rs "The magnetometer's residual"), and told
+            // it with the full-vector update; the baselines with the gains tuned above.
+            let mut untold = sc.clone();
+            untold.model.mag_residual_std_ut = MAG_RESIDUAL_UT;
+            let mut told = untold.clone();
             told.attitude.mag_residual_std_ut = MAG_RESIDUAL_UT;
+            let mut told_vector = told.clone();
+            told_vector.attitude.mag_heading_only = false;
+            let recs: Vec<Vec<Rec>> = EVAL_SEEDS
+                .iter()
+                .map(|s| record(&untold, *s, 120.0))
+                .collect::<Res<_>>()?;
+            let _ = write!(
+                md,
+                "\nThe same platform with a calibration residual of {MAG_RESIDUAL_UT} uT per \
+                 sensor axis in the magnetometer (drawn per seed; same seeds; the baselines \
+                 with the gains above):\n\n{TABLE_HEAD}"
+            );
+            let mekfs = [
+                ("vgyro MEKF, `mag_residual_std_ut = 0` (default)", &untold),
+                ("vgyro MEKF, `mag_residual_std_ut = 0.5`", &told),
+                (
+                    "vgyro MEKF, `mag_residual_std_ut = 0.5`, `mag_heading_only = false`",
+                    &told_vector,
+                ),
+            ];
+            for (label, v) in &mekfs {
+                let mut st = Vec::new();
+                for r in &recs {
+                    st.push(run(v, None, r, &[(SETTLE_S, f64::INFINITY)])?.0[0]);
+                }
+                md.push_str(&row(label, &st));
+            }
+            for g in &gains {
+                let mut st = Vec::new();
+                for r in &recs {
+                    st.push(run(&untold, Some(*g), r, &[(SETTLE_S, f64::INFINITY)])?.0[0]);
+                }
+                md.push_str(&row(&name_of(Some(*g)), &st));
+            }
             let mut parts = Vec::new();
-            for (label, v) in [("0 (default)", &with_residual), ("0.5", &told)] {
+            for (label, v) in &mekfs {
                 let a = harness::attitude_anees(v, v.attitude, NEES_RUNS, NEES_S)?;
                 let w = &a[60..NEES_S];
                 let inside = w.iter().filter(|v| **v >= lo3 && **v <= hi3).count() as f64;
-                let mut rms = ErrStats::default();
-                for seed in EVAL_SEEDS {
-                    let recs = record(v, seed, 120.0)?;
-                    rms.merge(&run(v, None, &recs, &[(SETTLE_S, f64::INFINITY)])?.0[0]);
-                }
-                let r = rms.rms().map(|v| v / DEG);
                 parts.push(format!(
-                    "`mag_residual_std_ut = {label}`: NEES 60-{NEES_S} s mean {:.2}, inside \
-                     at {:.0} %; RMS roll / pitch / yaw {:.3} / {:.3} / {:.3} deg",
+                    "{label}: mean {:.2}, inside at {:.0} %",
                     w.iter().sum::<f64>() / w.len() as f64,
                     100.0 * inside / w.len() as f64,
-                    r[0],
-                    r[1],
-                    r[2]
                 ));
             }
             let _ = writeln!(
                 md,
-                "With a calibration residual of {MAG_RESIDUAL_UT} uT per sensor axis in the \
-                 magnetometer (drawn per seed; same seeds): {}.\n",
+                "\nAttitude NEES 60-{NEES_S} s ({NEES_RUNS} seeds), against [{lo3:.2}, \
+                 {hi3:.2}]: {}.\n",
                 parts.join("; ")
             );
         }

@@ -110,6 +110,14 @@
 //!
 //! Otherwise the reported covariance is the filter's own, and a model that is right stays
 //! as it is (the model-matched NEES tests still hold).
+//!
+//! Since the first condition is the only way in, the statistics run only while it can hold:
+//! once the spread has stayed under `2 sigma_0^2` for a whole long window
+//! ([`SCALES_QUIET_S`] = `L`) they are reset and neither transported nor fed until the
+//! spread is back above it, when they start again as at power-up (4 s before a fit). A
+//! quiet board pays for them in its first two minutes only (the hour's replay of the demo
+//! board: about 5 % of the time, README), and a platform that starts to vibrate is
+//! described by its vibration alone, not diluted by the quiet spell before it.
 
 use crate::estimation::math::{self, Vec3};
 
@@ -213,6 +221,9 @@ pub(super) const SCALES_S: [f64; 6] = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0];
 pub(super) const LONG_SCALE_S: f64 = 128.0;
 /// Time constant of the fading sums of [`Scales`], s: four long windows.
 const SCALES_FADE_S: f64 = 4.0 * LONG_SCALE_S;
+/// Board time with the one-second spread under twice the sensor's noise after which
+/// [`Scales`] stop (module doc), s: one long window.
+pub(super) const SCALES_QUIET_S: f64 = LONG_SCALE_S;
 /// Board time between two fits of [`Scales`], s.
 const REFIT_S: f64 = 1.0;
 const NS: usize = SCALES_S.len();
@@ -422,6 +433,45 @@ impl Scales {
 mod tests {
     use super::*;
     use crate::sim::rng::Stream;
+
+    #[test]
+    fn the_scales_stop_after_a_quiet_long_window_and_start_again_with_vibration() {
+        use super::super::{AttitudeFilter, AttitudeSettings, InitialAttitude};
+        let mut s = AttitudeSettings::DEFAULT;
+        s.initial_attitude = InitialAttitude::Quaternion {
+            q: math::IDENTITY_Q,
+        };
+        let mut f = AttitudeFilter::new(s).unwrap();
+        let g = f.d.gravity;
+        let mut rng = Stream::new(3, 1);
+        let dt = 0.005;
+        let mut run = |f: &mut AttitudeFilter, seconds: f64, sigma: f64| {
+            for _ in 0..(seconds / dt).round() as usize {
+                f.predict(dt, [0.0; 3]);
+                let y = [
+                    sigma * rng.normal(),
+                    sigma * rng.normal(),
+                    g + sigma * rng.normal(),
+                ];
+                f.update_accel(y);
+            }
+        };
+        // The sensor's own noise (0.02 m/s^2): quiet.
+        run(&mut f, LONG_SCALE_S - 2.0, 0.02);
+        assert!(f.scales_running() && f.accel_scales.n > 0);
+        run(&mut f, 4.0, 0.02);
+        assert!(!f.scales_running());
+        assert_eq!(f.accel_scales.n, 0);
+        // Vibration, 10x the sensor's noise: back within the one-second spread's time
+        // constant, fed from a fresh start.
+        run(&mut f, 3.0, 0.2);
+        assert!(f.scales_running());
+        assert!(
+            f.accel_scales.n > 0 && f.accel_scales.n < 600,
+            "{}",
+            f.accel_scales.n
+        );
+    }
 
     #[test]
     fn white_noise_gives_its_variance_and_no_correlation() {

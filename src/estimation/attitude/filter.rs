@@ -92,6 +92,9 @@ pub struct AttitudeFilter {
     /// The accelerometer's multi-scale statistics (readings that reached the update, and
     /// every valid one while averaging towards initialisation).
     pub(super) accel_scales: Scales,
+    /// Board time (accepted accelerometer updates) since the one-second spread was last at
+    /// least twice the sensor's noise; the statistics stop past `SCALES_QUIET_S` (adapt.rs).
+    pub(super) scales_quiet_s: f64,
     /// `dt` of the last prediction (or averaging step), s.
     pub(super) last_dt: f64,
     /// Board time averaged towards initialisation, s.
@@ -188,6 +191,7 @@ impl AttitudeFilter {
             accel_stats: Transported::default(),
             mag_stats: Transported::default(),
             accel_scales: Scales::default(),
+            scales_quiet_s: 0.0,
             last_dt: 0.0,
             avg_t_s: 0.0,
         };
@@ -204,6 +208,7 @@ impl AttitudeFilter {
         self.accel_stats.reset();
         self.mag_stats.reset();
         self.accel_scales.reset();
+        self.scales_quiet_s = 0.0;
         self.avg_t_s = 0.0;
         self.last_dt = 0.0;
         self.initialised = false;
@@ -388,7 +393,9 @@ impl AttitudeFilter {
         let dq = math::qexp(&phi);
         let back = math::to_dcm(&dq);
         self.accel_stats.transport_by(&back);
-        self.accel_scales.transport_by(&back);
+        if self.scales_running() {
+            self.accel_scales.transport_by(&back);
+        }
         if let Some(q) = math::qnormalize(&math::qmul(&self.q, &dq)) {
             self.q = q;
         }

@@ -100,6 +100,7 @@
 // Matrix code indexed as the equations are written (P[i][j], K[i][m] H[m][j]).
 #![allow(clippy::needless_range_loop)]
 
+use super::adapt::SCALES_QUIET_S;
 use super::filter::{symmetrized, Mat6, Mat6x3};
 use super::filter::{AttitudeFilter, TIME_TOLERANCE_S};
 use super::output::{AttitudeFlags, UpdateOutcome};
@@ -177,7 +178,7 @@ impl AttitudeFilter {
         let result = self.correct_split(&nu, &h, &diag3(r_s), &diag3(r_d), self.d.accel_chi2);
         match result {
             Ok(nis) => {
-                self.accel_scales.add(&y_a, dt);
+                self.feed_scales(&y_a, dt);
                 self.since_accel_s = 0.0;
                 self.accel_aided = true;
                 self.counters.accel_accepted += 1;
@@ -439,6 +440,26 @@ impl AttitudeFilter {
             let top = g * self.p_xc.fixed_view::<3, 3>(0, 0);
             self.p_xc.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
         }
+    }
+
+    /// An accepted reading into the multi-scale statistics while they run (adapt.rs: they
+    /// stop, reset, after a long window with the spread under twice the sensor's noise).
+    fn feed_scales(&mut self, y_a: &Vec3, dt: f64) {
+        if self.accel_stats.s2 >= 2.0 * self.d.accel_var {
+            self.scales_quiet_s = 0.0;
+        } else if self.scales_running() {
+            self.scales_quiet_s += dt;
+            if !self.scales_running() {
+                self.accel_scales.reset();
+            }
+        }
+        if self.scales_running() {
+            self.accel_scales.add(y_a, dt);
+        }
+    }
+
+    pub(super) fn scales_running(&self) -> bool {
+        self.scales_quiet_s < SCALES_QUIET_S
     }
 
     /// The accelerometer's per-axis variance (m^2/s^4) in the reported covariance for an

@@ -563,13 +563,9 @@ fn platforms(dir: &Path, md: &mut String) -> Res<()> {
         // its 128 s window) and the second.
         let s3 = harness::attitude_anees(&sc, sc.attitude, NEES_RUNS, NEES_S)?;
         let (lo3, hi3) = harness::anees_bounds(NEES_RUNS, 3, 0.95);
-        let window = |a: usize, b: usize| {
-            let w = &s3[a..b];
-            let inside = w.iter().filter(|v| **v >= lo3 && **v <= hi3).count() as f64;
-            (
-                w.iter().sum::<f64>() / w.len() as f64,
-                100.0 * inside / w.len() as f64,
-            )
+        let window = |a, b| {
+            let (m, inside) = harness::anees_window(&s3, a, b, lo3, hi3);
+            (m, 100.0 * inside)
         };
         let ((m1, i1), (m2, i2)) = (window(5, 60), window(60, NEES_S));
         let _ = writeln!(
@@ -625,12 +621,10 @@ fn platforms(dir: &Path, md: &mut String) -> Res<()> {
             let mut parts = Vec::new();
             for (label, v) in &mekfs {
                 let a = harness::attitude_anees(v, v.attitude, NEES_RUNS, NEES_S)?;
-                let w = &a[60..NEES_S];
-                let inside = w.iter().filter(|v| **v >= lo3 && **v <= hi3).count() as f64;
+                let (m, inside) = harness::anees_window(&a, 60, NEES_S, lo3, hi3);
                 parts.push(format!(
-                    "{label}: mean {:.2}, inside at {:.0} %",
-                    w.iter().sum::<f64>() / w.len() as f64,
-                    100.0 * inside / w.len() as f64,
+                    "{label}: mean {m:.2}, inside at {:.0} %",
+                    100.0 * inside
                 ));
             }
             let _ = writeln!(

@@ -274,11 +274,8 @@ fn the_reported_attitude_covariance_is_consistent_on_the_quadrotor_and_hand_held
     for name in ["quadrotor", "handheld"] {
         let sc = Scenario::load(name).unwrap();
         let a3 = harness::attitude_anees(&sc, sc.attitude, RUNS, 120).unwrap();
-        let tail = &a3[60..];
-        let mean = tail.iter().sum::<f64>() / tail.len() as f64;
         let (lo, hi) = harness::anees_bounds(RUNS, 3, 0.95);
-        let inside =
-            tail.iter().filter(|v| **v >= lo && **v <= hi).count() as f64 / tail.len() as f64;
+        let (mean, inside) = harness::anees_window(&a3, 60, 120, lo, hi);
         println!("{name}: ANEES3 60-120 s mean {mean:.2}, inside [{lo:.2}, {hi:.2}] {inside:.2}");
         assert!(mean >= lo && mean <= hi, "{name}: mean ANEES {mean}");
         assert!(inside >= 0.6, "{name}: inside on {inside}");
@@ -300,7 +297,7 @@ fn a_considered_magnetometer_residual_keeps_the_attitude_covariance_honest() {
         sc.model.mag_residual_std_ut = 0.5;
         let mean = |st| {
             let a = harness::attitude_anees(&sc, st, RUNS, 120).unwrap();
-            a[60..].iter().sum::<f64>() / 60.0
+            harness::anees_window(&a, 60, 120, lo, hi).0
         };
         let untold = mean(sc.attitude);
         let mut told = sc.attitude;

@@ -436,8 +436,7 @@ impl AttitudeFilter {
             self.p_rep = reset_covariance(&self.p_rep, &dtheta);
         }
         if self.xc_live {
-            let g = nalgebra::Matrix3::identity() - math::na_vec(&dtheta).cross_matrix() * 0.5;
-            let top = g * self.p_xc.fixed_view::<3, 3>(0, 0);
+            let top = reset_block(&dtheta) * self.p_xc.fixed_view::<3, 3>(0, 0);
             self.p_xc.fixed_view_mut::<3, 3>(0, 0).copy_from(&top);
         }
     }
@@ -445,7 +444,7 @@ impl AttitudeFilter {
     /// An accepted reading into the multi-scale statistics while they run (adapt.rs: they
     /// stop, reset, after a long window with the spread under twice the sensor's noise).
     fn feed_scales(&mut self, y_a: &Vec3, dt: f64) {
-        if self.accel_stats.s2 >= 2.0 * self.d.accel_var {
+        if self.vibrating() {
             self.scales_quiet_s = 0.0;
         } else if self.scales_running() {
             self.scales_quiet_s += dt;
@@ -462,6 +461,12 @@ impl AttitudeFilter {
         self.scales_quiet_s < SCALES_QUIET_S
     }
 
+    /// The readings' one-second spread is at least twice the sensor's own noise: the one
+    /// condition under which the multi-scale statistics are used (adapt.rs).
+    fn vibrating(&self) -> bool {
+        self.accel_stats.s2 >= 2.0 * self.d.accel_var
+    }
+
     /// The accelerometer's per-axis variance (m^2/s^4) in the reported covariance for an
     /// update whose per-sample tilt gain is `gain`: the multi-scale white-equivalent at
     /// the update's time scale `dt / gain` (`adapt.rs`), at least the sensor's own, where
@@ -474,7 +479,7 @@ impl AttitudeFilter {
         // Resolved (adapt.rs): the readings' one-second spread is at least twice the
         // sensor's own noise, and the white-equivalent lies outside two relative standard
         // errors of the update's own.
-        if self.accel_stats.s2 < 2.0 * self.d.accel_var {
+        if !self.vibrating() {
             return fallback;
         }
         let t_f = self.last_dt / gain;
@@ -631,10 +636,15 @@ pub(super) fn schmidt<const M: usize>(
     }
 }
 
+/// The attitude block of the reset's `G`, `I - [dtheta/2 x]`.
+fn reset_block(dtheta: &Vec3) -> nalgebra::Matrix3<f64> {
+    nalgebra::Matrix3::identity() - math::na_vec(dtheta).cross_matrix() * 0.5
+}
+
 /// `G P G'`, `G = diag(I - [dtheta/2 x], I)`, symmetrised.
 pub(super) fn reset_covariance(p: &Mat6, dtheta: &Vec3) -> Mat6 {
     let mut g = Mat6::identity();
     g.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(nalgebra::Matrix3::identity() - math::na_vec(dtheta).cross_matrix() * 0.5));
+        .copy_from(&reset_block(dtheta));
     symmetrized(&(g * p * g.transpose()))
 }

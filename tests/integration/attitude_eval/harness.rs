@@ -310,6 +310,14 @@ pub fn attitude_anees(
     Ok(s3)
 }
 
+/// Mean of `anees[a..b]` and the share of it inside `[lo, hi]`.
+pub fn anees_window(anees: &[f64], a: usize, b: usize, lo: f64, hi: f64) -> (f64, f64) {
+    let w = &anees[a..b];
+    let inside = w.iter().filter(|v| **v >= lo && **v <= hi).count() as f64;
+    let n = w.len() as f64;
+    (w.iter().sum::<f64>() / n, inside / n)
+}
+
 /// Two-sided bounds of the average of `m` independent chi-square(`dof`) variables at
 /// `confidence` (e.g. 0.95): `chi2_{(1 -+ c)/2}(m dof) / m`.
 pub fn anees_bounds(m: usize, dof: usize, confidence: f64) -> (f64, f64) {

@@ -769,21 +769,39 @@ impl Coverage {
     }
 }
 
-/// Cells (gyro family, run length s, term) where the calibration criteria of issue 18
-/// item 3 are NOT met (measured with this test, 100 seeds; docs/eval/RESULTS.md has the
-/// table). Both 10 min cells are terms resolved only at the edge of the span (BI of the
-/// flicker-dominated gyro from about 30 s, RRW of the RRW-dominated one from 62 s, the
-/// longest usable tau being 66 s): "measured" there means the estimate came out above
-/// twice its sigma, so the measured runs are the high ones (BI: coverage 0.76-0.81, mean
-/// z +0.7; RRW: 3-10 runs measured, none covered). The flicker-dominated ARW at 40 min
-/// covers 0.59 on seeds 0-99 and 0.64 on seeds 1000-1099 (rms z 1.07): at the edge of
-/// the band by about the Monte Carlo's own spread. Every other cell must meet the
-/// criteria.
+/// Cells (gyro family, run length s, term) where the band of issue 18 item 3 is NOT met
+/// (this test, 200 seeds; docs/eval/RESULTS.md has the table). Each must still be within
+/// 0.05 of the band or pass a binomial test of its coverage against 68.27 %
+/// ([`consistent_with_one_sigma`]), so a known cell that gets worse fails too.
+///
+/// - RRW of the RRW-dominated gyro in 10 min: measured in 11 of 600 gyro-runs (the
+///   longest usable tau, 66 s, is near the ARW/RRW crossover at 62 s), 6 covered. The
+///   band cannot be met at that count: with a calibrated interval the count lands in it
+///   (7 or 8 of 11) with probability 0.49. Before the selection-adjusted intervals
+///   (`src/estimation/online/selective.rs`) none of the 3 to 13 measured runs was covered.
+/// - ARW of the flicker-dominated gyro in 40 min: 0.60 (rms z 1.09): at the band's edge,
+///   its sigma about 9 % small; a read-off far above its threshold, which the selection
+///   adjustment does not move.
 const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[
-    ("flicker-dominated", 600, "BI"),
     ("flicker-dominated", 2400, "ARW"),
     ("RRW-dominated", 600, "RRW"),
 ];
+
+/// Two-sided exact binomial test at 1 %: `covered` of `n` is consistent with a coverage
+/// of 68.27 %.
+fn consistent_with_one_sigma(covered: usize, n: usize) -> bool {
+    let p: f64 = 0.682_689_492_137_085_9;
+    let ln_fact = |k: usize| (1..=k).map(|i| (i as f64).ln()).sum::<f64>();
+    let pmf = |k: usize| {
+        (ln_fact(n) - ln_fact(k) - ln_fact(n - k)
+            + k as f64 * p.ln()
+            + (n - k) as f64 * (1.0 - p).ln())
+        .exp()
+    };
+    let lower: f64 = (0..=covered).map(pmf).sum();
+    let upper: f64 = (covered..=n).map(pmf).sum();
+    2.0 * lower.min(upper) >= 0.01
+}
 
 /// Coverage of every term over `seeds` runs of `secs` s of family `g`.
 fn mc_cell(g: &McGyro, secs: usize, seeds: u64) -> [Coverage; 5] {
@@ -824,7 +842,7 @@ fn mc_check(
     for (name, c) in MC_TERMS.iter().zip(cov) {
         let is_known = known.contains(&(g.name, secs, *name));
         println!(
-            "{} {secs} s {name}: measured {} covered {:.2} mean z {:+.2} rms z {:.2} \
+            "{} {secs} s {name}: measured {} covered {:.3} mean z {:+.2} rms z {:.2} \
              beyond 3 sigma {} bounds {} bound below truth {}{}",
             g.name,
             c.measured,
@@ -841,6 +859,13 @@ fn mc_check(
             failures.push(format!("{} {secs} s {name}: bound below truth", g.name));
         }
         if is_known {
+            let near = (0.55..=0.81).contains(&c.rate());
+            if c.measured >= 10 && !near && !consistent_with_one_sigma(c.covered, c.measured) {
+                failures.push(format!(
+                    "{} {secs} s {name} (known short): {} of {} covered",
+                    g.name, c.covered, c.measured
+                ));
+            }
             continue;
         }
         if c.measured >= 10 && !(0.60..=0.76).contains(&c.rate()) {
@@ -857,9 +882,10 @@ fn mc_check(
     failures
 }
 
-/// Issue 18 item 3: 100 seeds x {10 min, 40 min, 2 h} x {flicker-, RRW-dominated}, N = 3
-/// unequal gyros (`MC_SCALE`), the estimator core on generated 1 Hz means (about 40 s
-/// in release; 50 seeds were too few: a cell's coverage spreads by about 0.04). Per cell and term reported as measured in at least 10 gyro-runs:
+/// Issue 18 item 3: 200 seeds x {10 min, 40 min, 2 h} x {flicker-, RRW-dominated}, N = 3
+/// unequal gyros (`MC_SCALE`), the estimator core on generated 1 Hz means (about 80 s
+/// in release; with 100 seeds a cell's coverage still moved by about 0.04 between seed
+/// sets, 0.70 and 0.78 for the 10 min bias instability). Per cell and term reported as measured in at least 10 gyro-runs:
 /// the 68 % interval covers the truth in 60-76 % of them; RRW "measured" with the truth
 /// outside 3 sigma in under 2 %; and in every cell an upper bound falls below the truth
 /// in at most 2 % (a bound may lower a filter parameter, so a bound below the truth
@@ -870,7 +896,7 @@ fn mc_identification_coverage() {
     let mut failures = Vec::new();
     for g in [FLICKER, RRWDOM] {
         for secs in [600usize, 2400, 7200] {
-            let cov = mc_cell(&g, secs, 100);
+            let cov = mc_cell(&g, secs, 200);
             failures.extend(mc_check(&g, secs, &cov, MC_KNOWN_SHORT));
         }
     }

@@ -51,6 +51,21 @@ impl Estimate {
         }
     }
 
+    /// Measured with a 68 % interval that starts at zero (`value <= sigma`): the term may
+    /// be absent (the online identification's read-offs just above their detection
+    /// threshold, `src/estimation/online/selective.rs`).
+    pub fn reaches_zero(&self) -> bool {
+        matches!(*self, Estimate::Estimate { value, sigma } if value <= sigma)
+    }
+
+    /// The largest value the estimate allows at 68 %: `value + sigma`, or the bound.
+    pub fn top(&self) -> f64 {
+        match *self {
+            Estimate::Estimate { value, sigma } => value + sigma,
+            Estimate::UpperBound(v) => v,
+        }
+    }
+
     /// Scale value, sigma and bound by `1 / unit` (e.g. SI to datasheet units).
     pub fn in_units(&self, unit: f64) -> Estimate {
         match *self {

@@ -34,7 +34,14 @@
 //!    (its best point's standard error instead, tried, let flicker be "measured" in 10
 //!    min of the RRW-dominated gyro again). This is what keeps flicker from being "measured" in 10 min of an
 //!    RRW-dominated gyro: the RRW it cannot be told from is subtracted with its error.
-//! 3. The term is *measured* when that coefficient exceeds twice its standard error.
+//! 3. The term is *measured* when that coefficient exceeds twice its standard error. Its
+//!    interval is then the one conditional on that selection ([`super::selective`]: the
+//!    truncated-normal model of post-selection inference with the Feldman-Cousins
+//!    ordering): near the threshold only the runs that came out high pass, and `c +- s`
+//!    would cover the truth too rarely among them (Monte Carlo: the 10 min RRW of an
+//!    RRW-dominated gyro measured in 3-13 runs, none covered). The coefficient's interval
+//!    `[lo, hi]` is reported by its square roots as `value +- sigma`; one that starts at
+//!    zero (the term may be absent) as `0 +- sqrt(hi)`, which the retune does not act on.
 //! 4. Otherwise it is an *upper bound*: the smallest, over the points, of the 95 % upper
 //!    confidence limit of the AVAR divided by the term's basis (no other term is
 //!    subtracted, so a misfit cannot push the bound below the data).
@@ -77,6 +84,7 @@
 //! longest usable tau are reported too, per axis.
 
 use super::segments::SegmentedCovariance;
+use super::selective;
 use crate::estimation::allan::{
     confidence_bounds, dominant_alpha, fit_noise_model_edf, model_terms, DevPoint, Estimate,
     NoiseFit,
@@ -237,8 +245,9 @@ const TERMS: [(usize, usize); 3] = [(1, 0), (2, 1), (3, 2)];
 
 /// Smallest share of the model AVAR a term must have at the point that measures it.
 const MIN_SHARE: f64 = 0.5;
-/// Largest relative standard error of a measured coefficient (c > 2 sigma_c).
-const MAX_REL_SIGMA: f64 = 0.5;
+/// Largest relative standard error of a measured coefficient (c > 2 sigma_c: the
+/// threshold of [`selective`]).
+const MAX_REL_SIGMA: f64 = 1.0 / selective::T;
 /// Fewest independent clusters at the point that measures a term: with M clusters the
 /// Allan deviation's relative error is about `1 / sqrt(2 (M - 1))` (IEEE Std 952-1997
 /// Annex C), 25 % at M = 9.
@@ -410,11 +419,22 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3])
     });
     let est = |t: usize| -> Estimate {
         match ro[t] {
-            Some((coef, _)) if rel[t].is_finite() => {
-                let value = coef.sqrt();
-                Estimate::Estimate {
-                    value,
-                    sigma: 0.5 * rel[t] * value,
+            Some((coef, s)) if rel[t].is_finite() => {
+                // Selected because coef > T s: the interval conditional on that
+                // (`selective`), in the coefficient, then its square roots.
+                let (lo, hi) = selective::interval(coef / s);
+                let (lo, hi) = ((lo * s).sqrt(), (hi * s).sqrt());
+                if lo > 0.0 {
+                    Estimate::Estimate {
+                        value: 0.5 * (lo + hi),
+                        sigma: 0.5 * (hi - lo),
+                    }
+                } else {
+                    // An interval from zero, [0, hi], written 0 +- hi (`selective`).
+                    Estimate::Estimate {
+                        value: 0.0,
+                        sigma: hi,
+                    }
                 }
             }
             _ => Estimate::UpperBound(bound(t)),

@@ -34,6 +34,7 @@
 mod estimate;
 pub mod retune;
 pub mod segments;
+pub(crate) mod selective;
 pub mod stationarity;
 
 pub use estimate::{GyroNoise, NoiseEstimate, TermEstimates};

@@ -5,12 +5,16 @@
 //!
 //! ```text
 //! measured (Estimate)            target = value
+//! measured, interval from zero   target = current      (the term may be absent)
 //! upper bound U, current > U     target = U            (move down only, to the bound)
 //! upper bound U, current <= U    target = current      (a bound never raises a value)
 //! new = clamp(target, current / r, current * r)        (bounded change per retune)
 //! ```
 //!
-//! A zero current K (drift modelled off) steps to `target / r`, then ratio-bounded.
+//! A zero current K (drift modelled off) steps to `target / r`, then ratio-bounded. A
+//! measured interval that starts at zero (`value == sigma`: a read-off just above its
+//! detection threshold, [`super::selective`]) does not say the term is there, and its top
+//! is a 68 % limit, too weak to lower a parameter to: it moves nothing.
 //!
 //! Correlations, per pair i < j: if the fitted sigma is at most `max_rho_sigma`,
 //! `new = current + clamp(est - current, -max_rho_step, max_rho_step)`, else unchanged.
@@ -52,6 +56,8 @@ pub enum Why {
     LoweredToBound,
     /// Only an upper bound was measured, above the current value: kept.
     KeptUnderBound,
+    /// Measured with an interval that starts at zero (the term may be absent): kept.
+    KeptUnresolved,
     /// The drift model (every K_i and rho_b) was kept: the new one would have raised the
     /// fused drift under the estimate (module doc, "Drift check").
     DriftHeld,
@@ -110,6 +116,7 @@ pub(crate) struct Rails {
 /// One scale parameter through the rails of the module doc.
 pub fn guarded_scale(gyro: usize, current: f64, est: Estimate, ratio: f64) -> ParamChange {
     let (target, bound_why) = match est {
+        e if e.reaches_zero() => (current, Some(Why::KeptUnresolved)),
         Estimate::Estimate { value, .. } => (value, None),
         Estimate::UpperBound(u) if current > u => (u, Some(Why::LoweredToBound)),
         Estimate::UpperBound(_) => (current, Some(Why::KeptUnderBound)),
@@ -239,6 +246,9 @@ fn drift_check(
     let n = current.n();
     let k_ref: Vec<f64> = (0..n)
         .map(|g| match k_est[g] {
+            // An interval from zero (0 +- hi): its 3-sigma top, the pessimistic case (a
+            // 68 % top is too weak: it lets the weights lean on a gyro that drifts).
+            Estimate::Estimate { value, sigma } if k_est[g].reaches_zero() => value + 3.0 * sigma,
             Estimate::Estimate { value, .. } => value,
             Estimate::UpperBound(u) if u.is_finite() => u,
             Estimate::UpperBound(_) => current.rrw()[g].max(rrw_new[g]),
@@ -376,6 +386,15 @@ mod tests {
         assert_eq!((c.new, c.why), (2.0, Why::StepLimited));
         let c = guarded_scale(0, 0.0, Estimate::UpperBound(4.0), 2.0);
         assert_eq!(c.new, 0.0);
+        // Measured, but with an interval from zero ([0, 0.6]): neither raised nor lowered.
+        let from_zero = Estimate::Estimate {
+            value: 0.3,
+            sigma: 0.3,
+        };
+        for current in [0.1, 1.0] {
+            let c = guarded_scale(0, current, from_zero, 2.0);
+            assert_eq!((c.new, c.why), (current, Why::KeptUnresolved));
+        }
     }
 
     #[test]

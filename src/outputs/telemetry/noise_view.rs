@@ -31,20 +31,29 @@ pub(super) fn log_fit(rec: &RecordingStream, f: &FitTelemetry, noise_named: &mut
                 ));
             }
         }
+        // The value, a bound at its bound, an interval from zero at its top (what the data
+        // allow; its value 0 would read as a term measured absent).
+        let shown = |e: &crate::estimation::allan::Estimate| {
+            if e.reaches_zero() {
+                e.top()
+            } else {
+                e.value()
+            }
+        };
         let per = |unit: f64, pick: &dyn Fn(&crate::estimation::online::GyroNoise) -> f64| {
             rerun::Scalars::new(e.gyros.iter().map(|g| pick(g) / unit))
         };
         log_err(rec.log(
             format!("{p}{}", ent::ARW),
-            &per(DEG_PER_SQRT_H, &|g| g.pooled.arw.value()),
+            &per(DEG_PER_SQRT_H, &|g| shown(&g.pooled.arw)),
         ));
         log_err(rec.log(
             format!("{p}{}", ent::BIAS_INSTABILITY),
-            &per(DEG_PER_H, &|g| g.pooled.bias_instability.value()),
+            &per(DEG_PER_H, &|g| shown(&g.pooled.bias_instability)),
         ));
         log_err(rec.log(
             format!("{p}{}", ent::RRW),
-            &per(DEG_PER_H_PER_SQRT_H, &|g| g.pooled.rrw.value()),
+            &per(DEG_PER_H_PER_SQRT_H, &|g| shown(&g.pooled.rrw)),
         ));
         log_err(rec.log(
             format!("{p}{}", ent::NOISE_TABLE),

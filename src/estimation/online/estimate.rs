@@ -422,8 +422,8 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3])
             Some((coef, s)) if rel[t].is_finite() => {
                 // Selected because coef > T s: the interval conditional on that
                 // (`selective`), in the coefficient, then its square roots.
-                let (lo, hi) = selective::interval(coef / s);
-                let (lo, hi) = ((lo * s).sqrt(), (hi * s).sqrt());
+                let (lo, hi) = selective::coefficient_interval(coef, s);
+                let (lo, hi) = (lo.sqrt(), hi.sqrt());
                 if lo > 0.0 {
                     Estimate::Estimate {
                         value: 0.5 * (lo + hi),

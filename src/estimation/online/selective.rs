@@ -156,7 +156,7 @@ fn crossing(tab: &[(f64, f64)], z: f64, end: impl Fn(&(f64, f64)) -> f64) -> Opt
 /// The selection-adjusted 68.27 % interval `[lo, hi]` of `theta`, in sigmas, for an
 /// observed `z > T` (the module doc). `z <= T` is outside the construction's domain and
 /// is treated as just above the threshold.
-pub(crate) fn interval(z: f64) -> (f64, f64) {
+fn interval(z: f64) -> (f64, f64) {
     let z = z.max(T);
     if z >= THETA_MAX - 1.0 {
         return (z - 1.0, z + 1.0);
@@ -176,9 +176,30 @@ pub(crate) fn interval(z: f64) -> (f64, f64) {
     (lo.max(0.0), hi.max(lo))
 }
 
+/// [`interval`] for a coefficient `c` with standard error `s`, in the coefficient's units;
+/// `s = 0` (no error) gives `[c, c]`.
+pub(crate) fn coefficient_interval(c: f64, s: f64) -> (f64, f64) {
+    if s > 0.0 {
+        let (lo, hi) = interval(c / s);
+        (lo * s, hi * s)
+    } else {
+        (c, c)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_coefficient_without_error_is_its_own_interval() {
+        assert_eq!(coefficient_interval(3.0, 0.0), (3.0, 3.0));
+        let (lo, hi) = coefficient_interval(30.0, 1.5);
+        assert!(
+            (lo - 28.5).abs() < 1e-9 && (hi - 31.5).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+    }
 
     #[test]
     fn far_above_the_threshold_it_is_the_plain_interval() {

@@ -10,6 +10,8 @@ and the belt's ends by nested brentq, on a theta grid of 0.02.
 
     python3 bench/selective_reference.py            # the intervals the unit test holds
     python3 bench/selective_reference.py --coverage # and a coverage check by simulation
+    python3 bench/selective_reference.py --belt     # belt ends z1, z2 at a few theta, both
+                                                    # levels, 16 digits (the unit test's)
 """
 import argparse
 
@@ -58,7 +60,17 @@ def belt(th):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--coverage", action="store_true")
+    ap.add_argument("--belt", action="store_true")
     a = ap.parse_args()
+    if a.belt:
+        global LEVEL
+        for level, thetas in ((0.682689492137, [0.0, 0.5, 1.0, 2.0, 3.5]),
+                              (0.9973002039367398, [0.0, 1.0, 3.0])):
+            LEVEL = level
+            for th in thetas:
+                z1, z2 = belt(th)
+                print(f"level {level} theta {th}: z1 {z1!r} z2 {z2!r}")
+        return
     thetas = np.arange(0, 10.001, 0.02)
     b = np.array([belt(t) for t in thetas])
 

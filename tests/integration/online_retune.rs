@@ -777,8 +777,9 @@ impl Coverage {
 /// - RRW of the RRW-dominated gyro in 10 min: measured in 11 of 600 gyro-runs (the
 ///   longest usable tau, 66 s, is near the ARW/RRW crossover at 62 s), 6 covered. The
 ///   band cannot be met at that count: with a calibrated interval the count lands in it
-///   (7 or 8 of 11) with probability 0.49. Before the selection-adjusted intervals
-///   (`src/estimation/online/selective.rs`) none of the 3 to 13 measured runs was covered.
+///   (7 or 8 of 11) with probability 0.48. Before the selection-adjusted intervals
+///   (`src/estimation/online/selective.rs`) none of the measured runs was covered (3 of
+///   300 on seeds 0-99, 10 on seeds 1000-1099).
 /// - ARW of the flicker-dominated gyro in 40 min: 0.60 (rms z 1.09): at the band's edge,
 ///   its sigma about 9 % small; a read-off far above its threshold, which the selection
 ///   adjustment does not move.
@@ -831,7 +832,8 @@ fn mc_cell(g: &McGyro, secs: usize, seeds: u64) -> [Coverage; 5] {
 
 const MC_TERMS: [&str; 5] = ["ARW", "BI", "RRW", "rho_n", "rho_b"];
 
-/// Prints a cell and returns the criteria it fails (`known` cells: only the bound one).
+/// Prints a cell and returns the criteria it fails (`known` cells: the bounds, the false
+/// RRW, and a coverage within 0.05 of the band or consistent with 68 % by a binomial test).
 fn mc_check(
     g: &McGyro,
     secs: usize,
@@ -858,9 +860,12 @@ fn mc_check(
         if c.bound_below_truth as f64 > 0.02 * total {
             failures.push(format!("{} {secs} s {name}: bound below truth", g.name));
         }
+        if *name == "RRW" && c.outside_3sigma as f64 >= 0.02 * total {
+            failures.push(format!("{} {secs} s RRW: false measured", g.name));
+        }
         if is_known {
             let near = (0.55..=0.81).contains(&c.rate());
-            if c.measured >= 10 && !near && !consistent_with_one_sigma(c.covered, c.measured) {
+            if c.measured > 0 && !near && !consistent_with_one_sigma(c.covered, c.measured) {
                 failures.push(format!(
                     "{} {secs} s {name} (known short): {} of {} covered",
                     g.name, c.covered, c.measured
@@ -875,9 +880,6 @@ fn mc_check(
                 c.rate()
             ));
         }
-        if *name == "RRW" && c.outside_3sigma as f64 >= 0.02 * total {
-            failures.push(format!("{} {secs} s RRW: false measured", g.name));
-        }
     }
     failures
 }
@@ -889,7 +891,8 @@ fn mc_check(
 /// the 68 % interval covers the truth in 60-76 % of them; RRW "measured" with the truth
 /// outside 3 sigma in under 2 %; and in every cell an upper bound falls below the truth
 /// in at most 2 % (a bound may lower a filter parameter, so a bound below the truth
-/// would be harmful). Cells in `MC_KNOWN_SHORT` are printed, not asserted.
+/// would be harmful). Cells in `MC_KNOWN_SHORT` get the weaker coverage check of
+/// [`mc_check`].
 #[test]
 #[cfg_attr(debug_assertions, ignore)]
 fn mc_identification_coverage() {
@@ -1003,7 +1006,8 @@ fn mc_retuned_filter_is_not_worse_at_the_configured_bandwidth() {
             );
         }
     }
-    // Both parts hold: white worst 1.0000, drift worst 1.021 on 2026-12-24. Before the
+    // Both parts hold: white worst 1.0000, drift worst 1.023 on 2026-12-25 (1.021 on
+    // 2026-12-24, before the selection-adjusted intervals). Before the
     // drift check of `retune.rs` the step-bounded retunes, raising the resolved K_i and
     // not the others, took single runs to 3.8x the start-up design's drift (RRW-dominated,
     // 40 min) and 2.0x (flicker-dominated, 2 h).
@@ -1250,7 +1254,7 @@ fn real_static_logs_resolve_arw_and_only_bound_rrw() {
         assert!((0.21..=0.504).contains(&arw), "unit {unit}: ARW {arw}");
         rrw_measured += usize::from(matches!(t.rrw, Estimate::Estimate { .. }));
     }
-    // One unit (x_stat_6) shows a +1/2 slope from 10 s on, 631 +- 76 deg/h/sqrt(h): a
+    // One unit (x_stat_6) shows a +1/2 slope from 10 s on, 443 +- 165 deg/h/sqrt(h): a
     // drift of that unit in that log, which 120 s cannot tell from a ramp; the rest bound.
     assert!(
         rrw_measured <= 1,

@@ -36,7 +36,10 @@ use crate::estimation::units;
 /// A noise parameter: measured with a standard error, or only bounded from above.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub enum Estimate {
-    /// Value and 1-sigma standard error, SI.
+    /// Value and 1-sigma standard error, SI. The online identification reports its
+    /// selection-adjusted 68 % interval this way, by midpoint and half-width, or as
+    /// `0 +- top` when the interval starts at zero ([`Estimate::reaches_zero`];
+    /// `src/estimation/online/selective.rs`).
     Estimate { value: f64, sigma: f64 },
     /// The data cannot show this term; the value is an upper bound (~2 sigma), SI.
     UpperBound(f64),

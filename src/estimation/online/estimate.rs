@@ -39,7 +39,7 @@
 //!    truncated-normal model of post-selection inference with the Feldman-Cousins
 //!    ordering): near the threshold only the runs that came out high pass, and `c +- s`
 //!    would cover the truth too rarely among them (Monte Carlo: the 10 min RRW of an
-//!    RRW-dominated gyro measured in 3-13 runs, none covered). The coefficient's interval
+//!    RRW-dominated gyro measured in 3 and 10 of 300 runs on two seed sets, none covered). The coefficient's interval
 //!    `[lo, hi]` is reported by its square roots as `value +- sigma`; one that starts at
 //!    zero (the term may be absent) as `0 +- sqrt(hi)`, which the retune does not act on.
 //! 4. Otherwise it is an *upper bound*: the smallest, over the points, of the 95 % upper
@@ -48,7 +48,8 @@
 //!
 //! Correlations follow their terms: the pair's design has the flicker column whenever
 //! both gyros' models hold flicker (resolved or not, as in step 1); rho_n (rho_b) is
-//! reported only when N (K) is measured for both gyros, otherwise 0 with an infinite
+//! reported only when N (K) is measured for both gyros (an interval from zero counts:
+//! the correlation's own sigma then decides whether a retune moves it), otherwise 0 with an infinite
 //! sigma. rho_n is read off at one Allan point, as the auto terms are: at the point where
 //! white noise dominates both auto curves most clearly (tau = 1 s in practice), the
 //! correlation of the three white parts `AVAR - others` (auto: the models' flicker and
@@ -109,6 +110,10 @@ pub struct GyroNoise {
     pub pooled: TermEstimates,
     /// The pooled five-term fit (coefficients and covariance).
     pub fit: NoiseFit,
+    /// The largest pooled RRW the data allow, SI: the top of the selection-adjusted
+    /// 99.73 % interval when the RRW is measured, else its bound (the retune's drift
+    /// check takes a K whose 68 % interval starts at zero at this).
+    pub rrw_limit: f64,
 }
 
 /// The current online noise estimate of one board (telemetry and logs).
@@ -370,7 +375,7 @@ fn upper_bound(pts: &[Point], c: &[f64; 5], t: usize) -> f64 {
 /// The measured-or-bound rule of the module doc on one curve: N, B, K and the
 /// coefficients (Q and R zero) of the refit on the model's terms (resolved or not), and
 /// the standard deviation of each coefficient as a subtracted term (step 2).
-fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3]) {
+fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3], f64) {
     let mut set: u8 = (0..3)
         .filter(|&t| fit.coeffs[TERMS[t].0] > 0.0)
         .fold(0, |s, t| s | (1 << t));
@@ -445,21 +450,25 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3])
         bias_instability: est(1),
         rrw: est(2),
     };
-    (terms, c, sd)
+    let rrw_limit = match ro[2] {
+        Some((coef, s)) if rel[2].is_finite() => selective::coefficient_limit(coef, s).sqrt(),
+        _ => bound(2),
+    };
+    (terms, c, sd, rrw_limit)
 }
 
 /// The five-term fit, then the rule: the fit's terms and coefficients replaced by the
 /// resolved ones (what the pair fits and the retune see).
-fn fit_resolved(pts: &[Point], level: f64) -> Option<(NoiseFit, [f64; 3])> {
+fn fit_resolved(pts: &[Point], level: f64) -> Option<(NoiseFit, [f64; 3], f64)> {
     let mut fit = fit_auto(pts, level)?;
-    let (terms, c, sd) = resolve(pts, &fit);
+    let (terms, c, sd, rrw_limit) = resolve(pts, &fit);
     fit.params.n = terms.arw;
     fit.params.b = terms.bias_instability;
     fit.params.k = terms.rrw;
     fit.params.q = Estimate::UpperBound(fit.params.q.value());
     fit.params.r = Estimate::UpperBound(fit.params.r.value());
     fit.coeffs = c;
-    Some((fit, sd))
+    Some((fit, sd, rrw_limit))
 }
 
 /// Weighted LS of `y = X beta` for up to three columns; returns (beta, covariance) with
@@ -758,12 +767,13 @@ pub(crate) fn estimate(
             axes.push(terms_of(&fit_resolved(&pts, level)?.0));
         }
         let pts = curve(&all, &idxs, g, g);
-        let (fit, sd) = fit_resolved(&pts, level)?;
+        let (fit, sd, rrw_limit) = fit_resolved(&pts, level)?;
         pooled_sd.push(sd);
         gyros.push(GyroNoise {
             axes: [axes[0], axes[1], axes[2]],
             pooled: terms_of(&fit),
             fit,
+            rrw_limit,
         });
         pooled_pts.push(pts);
     }

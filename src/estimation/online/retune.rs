@@ -12,9 +12,10 @@
 //! ```
 //!
 //! A zero current K (drift modelled off) steps to `target / r`, then ratio-bounded. A
-//! measured interval that starts at zero (`value == sigma`: a read-off just above its
-//! detection threshold, [`super::selective`]) does not say the term is there, and its top
-//! is a 68 % limit, too weak to lower a parameter to: it moves nothing.
+//! measured interval that starts at zero (written `0 +- top`, `value <= sigma`,
+//! [`Estimate::reaches_zero`]: a read-off just above its detection threshold,
+//! [`super::selective`]) does not say the term is there, and its top is a 68 % limit, too
+//! weak to lower a parameter to: it moves nothing.
 //!
 //! Correlations, per pair i < j: if the fitted sigma is at most `max_rho_sigma`,
 //! `new = current + clamp(est - current, -max_rho_step, max_rho_step)`, else unchanged.
@@ -36,7 +37,8 @@
 //! if its weights do not raise the fused drift `w' Q_ref w` against the current model's,
 //! under a reference `Q_ref`: each K_i at its measured value, a bounded one at its bound
 //! (the largest the data allow, the pessimistic case for leaning on it; unbounded: the
-//! larger of old and new), the new rho_b. Otherwise the drift model is kept as it is
+//! larger of old and new), one whose interval starts at zero at the top of its 99.73 %
+//! interval (`GyroNoise::rrw_limit`), the new rho_b. Otherwise the drift model is kept as it is
 //! (`Why::DriftHeld`) and the white model still moves. A hold is a no-regression rule,
 //! not an optimisation: it never moves the weights towards a model the data do not
 //! support over the current one.
@@ -234,21 +236,21 @@ fn step_corr(
 /// The drift check of the module doc: `(hold, drift_new, drift_old)`, the fused drift
 /// intensities `w' Q_ref w` of the minimum-drift weights ([`optimal_weights`]) of the new
 /// and the current drift model under the reference model (`k_est`: each gyro's pooled
-/// RRW estimate). `None` when a model cannot be
-/// built (then nothing is held).
+/// RRW estimate and [`GyroNoise::rrw_limit`](super::GyroNoise::rrw_limit)). `None` when a
+/// model cannot be built (then nothing is held).
 fn drift_check(
     current: &ArrayNoise,
-    k_est: &[Estimate],
+    k_est: &[(Estimate, f64)],
     arw_new: &[f64],
     rrw_new: &[f64],
     cb_new: &[f64],
 ) -> Option<(bool, f64, f64)> {
     let n = current.n();
     let k_ref: Vec<f64> = (0..n)
-        .map(|g| match k_est[g] {
-            // An interval from zero (0 +- hi): its 3-sigma top, the pessimistic case (a
-            // 68 % top is too weak: it lets the weights lean on a gyro that drifts).
-            Estimate::Estimate { value, sigma } if k_est[g].reaches_zero() => value + 3.0 * sigma,
+        .map(|g| match k_est[g].0 {
+            // An interval from zero: the top of its 99.73 % interval, the pessimistic case
+            // (its 68 % top is too weak: it let the weights lean on a gyro that drifts).
+            e if e.reaches_zero() => k_est[g].1,
             Estimate::Estimate { value, .. } => value,
             Estimate::UpperBound(u) if u.is_finite() => u,
             Estimate::UpperBound(_) => current.rrw()[g].max(rrw_new[g]),
@@ -312,7 +314,11 @@ pub(crate) fn apply(
     let (cb, proj_b) = nearest_correlation(&cb, n, rails.min_eigenvalue);
     let arw_new: Vec<f64> = arw.iter().map(|c| c.new).collect();
     let rrw_new: Vec<f64> = rrw.iter().map(|c| c.new).collect();
-    let k_est: Vec<Estimate> = est.gyros.iter().map(|g| g.pooled.rrw).collect();
+    let k_est: Vec<(Estimate, f64)> = est
+        .gyros
+        .iter()
+        .map(|g| (g.pooled.rrw, g.rrw_limit))
+        .collect();
     let check = drift_check(current, &k_est, &arw_new, &rrw_new, &cb);
     let (drift_held, drift_new, drift_old) = check.unwrap_or((false, f64::NAN, f64::NAN));
     let (rrw, cb) = if drift_held {
@@ -386,10 +392,11 @@ mod tests {
         assert_eq!((c.new, c.why), (2.0, Why::StepLimited));
         let c = guarded_scale(0, 0.0, Estimate::UpperBound(4.0), 2.0);
         assert_eq!(c.new, 0.0);
-        // Measured, but with an interval from zero ([0, 0.6]): neither raised nor lowered.
+        // Measured, but with an interval from zero ([0, 0.6], written 0 +- 0.6): neither
+        // raised nor lowered.
         let from_zero = Estimate::Estimate {
-            value: 0.3,
-            sigma: 0.3,
+            value: 0.0,
+            sigma: 0.6,
         };
         for current in [0.1, 1.0] {
             let c = guarded_scale(0, current, from_zero, 2.0);
@@ -399,9 +406,14 @@ mod tests {
 
     #[test]
     fn the_drift_model_is_held_when_it_would_lean_on_an_unresolved_gyro() {
-        let e = |v| Estimate::Estimate {
-            value: v,
-            sigma: 0.0,
+        let e = |v| {
+            (
+                Estimate::Estimate {
+                    value: v,
+                    sigma: 0.0,
+                },
+                v,
+            )
         };
         let arw = [1e-4; 3];
         let zero = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
@@ -414,10 +426,24 @@ mod tests {
         .unwrap();
         // Gyros 0 and 1 measured at 30e-6 and stepped to 1.5e-6; gyro 2 only bounded at
         // 60e-6 and kept at 1e-6: the new weights would lean on gyro 2.
-        let k_est = [e(30e-6), e(42e-6), Estimate::UpperBound(60e-6)];
+        let k_est = [e(30e-6), e(42e-6), (Estimate::UpperBound(60e-6), 60e-6)];
         let (held, d_new, d_old) =
             drift_check(&start, &k_est, &arw, &[1.5e-6, 1.5e-6, 1e-6], &zero).unwrap();
         assert!(held && d_new > d_old, "{d_new} {d_old}");
+        // The same with gyro 2 measured just above its threshold, 0 +- 20e-6 (its 68 %
+        // interval starts at zero): taken at its 3-sigma limit, 60e-6, it is held too; at
+        // its 68 % top it would not be.
+        let from_zero = Estimate::Estimate {
+            value: 0.0,
+            sigma: 20e-6,
+        };
+        let k_est = [e(30e-6), e(42e-6), (from_zero, 60e-6)];
+        let (held, d_new, d_old) =
+            drift_check(&start, &k_est, &arw, &[1.5e-6, 1.5e-6, 1e-6], &zero).unwrap();
+        assert!(held && d_new > d_old, "{d_new} {d_old}");
+        let k_est = [e(30e-6), e(42e-6), (from_zero, 20e-6)];
+        let (held, ..) = drift_check(&start, &k_est, &arw, &[1.5e-6, 1.5e-6, 1e-6], &zero).unwrap();
+        assert!(!held, "at the 68 % top the check would let it through");
         // All three measured and stepped together: the weights stay equal, not held.
         let k_est = [e(30e-6), e(42e-6), e(60e-6)];
         let (held, d_new, d_old) = drift_check(&start, &k_est, &arw, &[1.5e-6; 3], &zero).unwrap();

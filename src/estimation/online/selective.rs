@@ -8,7 +8,8 @@
 //! resolve a term (the bias instability of a flicker-dominated gyro in 10 minutes, the
 //! RRW of an RRW-dominated one), only the runs whose `c` came out high pass, so among the
 //! measured runs `c` is biased up and `c +- s` covers the truth too rarely (Monte Carlo,
-//! 100 seeds: RRW in 10 min measured in 3-10 of 300 gyro-runs, none covered) or, mixed
+//! 100 seeds: RRW in 10 min measured in 3 of 300 gyro-runs on one seed set and 10 on
+//! another, none covered) or, mixed
 //! with the runs far above the threshold, at the wrong rate (bias instability: 0.76-0.81
 //! with mean z +0.7). This is the winner's curse of a detection threshold (Zhong and
 //! Prentice, Biostatistics 9(4), 2008; Ghosh, Zou and Wright, Am. J. Hum. Genet. 82(5),
@@ -40,33 +41,59 @@
 //! - it is never empty and never leaves `theta >= 0` (the plain conditional interval of
 //!   Lee et al. is empty just above the threshold once `theta >= 0` is imposed: that is
 //!   what the ordering repairs, as it does for an unconditional bound);
-//! - above `z = 9` it is `z +- 1` (the selection no longer matters: `Phi(-7)` is 1e-12).
+//! - above `z = 9` it is `z +- 1`: the selection no longer matters (the table meets it
+//!   there to 1e-4, the unit tests check it).
 //!
 //! `theta_hat` needs no root-finding: `A'(theta) = theta + lambda(theta - T)` (`lambda =
 //! phi / Phi`, the inverse Mills ratio) is increasing, so the points with `theta_hat = h >
 //! 0` are `z = A'(h)`, and `z <= A'(0)` has `theta_hat = 0`. The belt is tabulated once
-//! per process on `theta` in steps of [`STEP`] up to [`THETA_MAX`] (43 ms in a release
-//! build here, at the first estimate) and read by linear interpolation.
+//! per process on `theta` in steps of [`STEP`] (59 ms in a release build here, at
+//! the first estimate) and read by linear interpolation. A second belt at 99.73 % (`3
+//! sigma`, 93 ms, built only when first asked for) gives the largest value the data allow, for
+//! the retune's drift check ([`coefficient_limit`]).
 //!
-//! An interval that reaches zero says the term may be absent. [`super::estimate`] writes
-//! it `0 +- top` rather than by its midpoint: the conditional maximum-likelihood `theta`
-//! is 0 for every `z <= A'(0) = 2.37`, and the midpoint form's `3 sigma` (from `-top` to
-//! `2 top`) is far narrower than the selection's own 99.7 % interval (in the Monte Carlo
-//! of the 40 min RRW, seeds 0-99, it put the truth outside 3 sigma in 6 of 300 gyro-runs,
-//! every one of them such an interval; written `0 +- top`, in 1). [`super::retune`] takes it as no evidence
-//! to move the parameter either way, and its drift check as a K of up to `3 top`.
+//! An interval that reaches zero (here for `z` up to 2.45) says the term may be absent.
+//! [`super::estimate`] writes it `0 +- top` rather than by its midpoint: the conditional
+//! maximum-likelihood `theta` is 0 for every `z <= A'(0) = 2.37`, and the midpoint form's
+//! `3 sigma` (from `-top` to `2 top`) is far narrower than the selection's own 99.7 %
+//! interval (in the Monte Carlo of the 40 min RRW, seeds 0-99, it put the truth outside
+//! 3 sigma in 6 of 300 gyro-runs, every one of them such an interval; written `0 +- top`,
+//! in 1). [`super::retune`] takes it as no evidence to move the parameter either way, and
+//! its drift check takes such a K at the top of its 99.73 % interval.
 
 use std::sync::OnceLock;
 
 /// The detection threshold in sigmas: measured when the coefficient exceeds `T` of its
 /// standard errors (`1 / MAX_REL_SIGMA` of [`super::estimate`]).
 pub(crate) const T: f64 = 2.0;
-/// Confidence of the interval: erf(1/sqrt 2).
-const LEVEL: f64 = crate::estimation::allan::ONE_SIGMA;
-/// Grid of the tabulated belt, in sigmas.
+/// Grid of the tabulated belts, in sigmas.
 const STEP: f64 = 0.02;
-/// Largest tabulated `theta`; above `THETA_MAX - 1` the interval is `z +- 1`.
-const THETA_MAX: f64 = 10.0;
+
+/// A confidence level and its belt's extent.
+struct Level {
+    /// Probability of each acceptance interval.
+    p: f64,
+    /// Far above the threshold the interval is `z +- half`.
+    half: f64,
+    /// Largest tabulated `theta`, `2 half + T + 5 + half`: from `z >= theta_max - half` on,
+    /// `z +- half` is used, and every `theta` of that interval has its acceptance interval
+    /// starting 5 sigmas or more above `T`, where the selection changes probabilities by
+    /// `Phi(-5)`, 3e-7.
+    theta_max: f64,
+}
+
+/// The reported interval: erf(1/sqrt 2).
+const ONE: Level = Level {
+    p: crate::estimation::allan::ONE_SIGMA,
+    half: 1.0,
+    theta_max: 10.0,
+};
+/// The `3 sigma` limit of the retune's drift check: erf(3/sqrt 2).
+const THREE: Level = Level {
+    p: 0.997_300_203_936_739_8,
+    half: 3.0,
+    theta_max: 16.0,
+};
 
 fn cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
@@ -99,8 +126,8 @@ fn bisect(mut lo: f64, mut hi: f64, f: impl Fn(f64) -> f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// The acceptance interval `[z1, z2]` of `theta` at the level `LEVEL`.
-fn belt(theta: f64) -> (f64, f64) {
+/// The acceptance interval `[z1, z2]` of `theta` at probability `p`.
+fn belt(theta: f64, p: f64) -> (f64, f64) {
     let (z0, a0) = a_and_prime(0.0);
     let (_, a_theta) = a_and_prime(theta);
     // ln R at the point z = A'(h) whose theta_hat is h.
@@ -124,66 +151,80 @@ fn belt(theta: f64) -> (f64, f64) {
         (z1, z2)
     };
     let norm = cdf(theta - T);
-    // The probability grows with h2; 6 sigmas right of theta hold more than the level.
-    let h2 = bisect(theta, theta + 6.0, |h2| {
+    // The probability grows with h2; 8 sigmas right of theta hold more than either level.
+    let h2 = bisect(theta, theta + 8.0, |h2| {
         let (z1, z2) = ends(h2);
-        (cdf(z2 - theta) - cdf(z1 - theta)) / norm - LEVEL
+        (cdf(z2 - theta) - cdf(z1 - theta)) / norm - p
     });
     ends(h2)
 }
 
-/// The tabulated belt: `z1`, `z2` at `theta = k STEP`.
-fn table() -> &'static [(f64, f64)] {
-    static TABLE: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
-    TABLE.get_or_init(|| {
-        let n = (THETA_MAX / STEP).round() as usize;
-        (0..=n).map(|k| belt(k as f64 * STEP)).collect()
+/// The tabulated belt of `level`: `z1`, `z2` at `theta = k STEP`, once per process.
+fn table(level: &Level, cell: &'static OnceLock<Vec<(f64, f64)>>) -> &'static [(f64, f64)] {
+    cell.get_or_init(|| {
+        let n = (level.theta_max / STEP).round() as usize;
+        (0..=n).map(|k| belt(k as f64 * STEP, level.p)).collect()
     })
 }
 
-/// The `theta` where the tabulated, non-decreasing `end` of the belt crosses `z`, by
-/// linear interpolation; `None` when `z` is beyond the table.
-fn crossing(tab: &[(f64, f64)], z: f64, end: impl Fn(&(f64, f64)) -> f64) -> Option<f64> {
-    let k = tab.partition_point(|b| end(b) < z);
-    if k == 0 {
-        return Some(0.0);
-    }
-    let (e0, e1) = (end(tab.get(k - 1)?), end(tab.get(k)?));
-    let f = if e1 > e0 { (z - e0) / (e1 - e0) } else { 0.0 };
-    Some(((k - 1) as f64 + f) * STEP)
-}
-
-/// The selection-adjusted 68.27 % interval `[lo, hi]` of `theta`, in sigmas, for an
-/// observed `z > T` (the module doc). `z <= T` is outside the construction's domain and
-/// is treated as just above the threshold.
-fn interval(z: f64) -> (f64, f64) {
-    let z = z.max(T);
-    if z >= THETA_MAX - 1.0 {
-        return (z - 1.0, z + 1.0);
-    }
-    let tab = table();
-    // lo: the smallest theta whose z2 reaches z; hi: the largest whose z1 does not pass it.
-    let lo = crossing(tab, z, |b| b.1).unwrap_or(z - 1.0);
-    let hi = match tab.partition_point(|b| b.0 <= z) {
-        k if k >= tab.len() => z + 1.0,
-        // Every theta up to index k - 1 has z1 <= z: interpolate z1 between k - 1 and k.
+/// The `theta` where the tabulated, non-decreasing `end` of the belt reaches `z`, by
+/// linear interpolation between the rows around it.
+fn crossing(tab: &[(f64, f64)], z: f64, end: impl Fn(&(f64, f64)) -> f64, above: f64) -> f64 {
+    match tab.partition_point(|b| end(b) < z) {
+        0 => 0.0,
+        k if k >= tab.len() => above,
         k => {
-            let (e0, e1) = (tab[k - 1].0, tab[k].0);
+            let (e0, e1) = (end(&tab[k - 1]), end(&tab[k]));
             let f = if e1 > e0 { (z - e0) / (e1 - e0) } else { 0.0 };
             ((k - 1) as f64 + f) * STEP
         }
-    };
-    (lo.max(0.0), hi.max(lo))
+    }
 }
 
-/// [`interval`] for a coefficient `c` with standard error `s`, in the coefficient's units;
-/// `s = 0` (no error) gives `[c, c]`.
+/// The selection-adjusted interval `[lo, hi]` of `theta` at `level`, in sigmas, for an
+/// observed `z > T` (the module doc). `z <= T` (outside the construction's domain) and NaN
+/// are taken as just above the threshold.
+fn interval_at(z: f64, level: &Level, cell: &'static OnceLock<Vec<(f64, f64)>>) -> (f64, f64) {
+    let z = z.max(T);
+    if z >= level.theta_max - level.half {
+        return (z - level.half, z + level.half);
+    }
+    let tab = table(level, cell);
+    // lo: the smallest theta whose z2 reaches z. hi: the largest whose z1 does not pass z;
+    // z1 stays at T for the smallest theta, so hi is where z1 first exceeds z.
+    let lo = crossing(tab, z, |b| b.1, z - level.half);
+    let hi = crossing(tab, z, |b| b.0, z + level.half);
+    debug_assert!(hi >= lo, "z {z}: [{lo}, {hi}]");
+    (lo.max(0.0), hi)
+}
+
+static ONE_TABLE: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
+static THREE_TABLE: OnceLock<Vec<(f64, f64)>> = OnceLock::new();
+
+/// The 68.27 % interval of `theta` in sigmas.
+fn interval(z: f64) -> (f64, f64) {
+    interval_at(z, &ONE, &ONE_TABLE)
+}
+
+/// The reported 68.27 % interval for a coefficient `c` with standard error `s`, in the
+/// coefficient's units; `s = 0` (no error) gives `[c, c]`.
 pub(crate) fn coefficient_interval(c: f64, s: f64) -> (f64, f64) {
     if s > 0.0 {
         let (lo, hi) = interval(c / s);
         (lo * s, hi * s)
     } else {
         (c, c)
+    }
+}
+
+/// The upper end of the 99.73 % (`3 sigma`) interval of the same construction, in the
+/// coefficient's units: the largest the data allow, for the retune's drift check. Its
+/// table is built only when first asked for.
+pub(crate) fn coefficient_limit(c: f64, s: f64) -> f64 {
+    if s > 0.0 {
+        interval_at(c / s, &THREE, &THREE_TABLE).1 * s
+    } else {
+        c
     }
 }
 
@@ -194,6 +235,7 @@ mod tests {
     #[test]
     fn a_coefficient_without_error_is_its_own_interval() {
         assert_eq!(coefficient_interval(3.0, 0.0), (3.0, 3.0));
+        assert_eq!(coefficient_limit(3.0, 0.0), 3.0);
         let (lo, hi) = coefficient_interval(30.0, 1.5);
         assert!(
             (lo - 28.5).abs() < 1e-9 && (hi - 31.5).abs() < 1e-9,
@@ -201,57 +243,75 @@ mod tests {
         );
     }
 
+    /// Just below the switch to `z +- half` the table already gives it (so the switch is
+    /// seamless), and well inside the table it does not (so the selection matters there).
     #[test]
-    fn far_above_the_threshold_it_is_the_plain_interval() {
-        for z in [8.5, 8.99, 9.0, 40.0] {
-            let (lo, hi) = interval(z);
-            assert!((lo - (z - 1.0)).abs() < 2e-3, "z {z}: lo {lo}");
-            assert!((hi - (z + 1.0)).abs() < 2e-3, "z {z}: hi {hi}");
+    fn far_above_the_threshold_the_table_becomes_the_plain_interval() {
+        for (level, cell) in [(&ONE, &ONE_TABLE), (&THREE, &THREE_TABLE)] {
+            let z = level.theta_max - level.half - 1e-9;
+            let (lo, hi) = interval_at(z, level, cell);
+            assert!((lo - (z - level.half)).abs() < 1e-4, "z {z}: lo {lo}");
+            assert!((hi - (z + level.half)).abs() < 1e-4, "z {z}: hi {hi}");
+            let z = T + 0.5;
+            let (lo, _) = interval_at(z, level, cell);
+            assert!(lo < z - level.half - 0.1 || lo == 0.0, "z {z}: lo {lo}");
         }
     }
 
-    /// Against an independent computation (SciPy 1.x: `scipy.stats.norm`, the maximum
-    /// likelihood `theta >= 0` by `brentq` at each `z`, the level by `brentq` on a grid of
-    /// 0.02 in theta: `bench/selective_reference.py`), within that grid.
+    /// The belt's ends against an independent computation: `bench/selective_reference.py`
+    /// (SciPy: the maximum-likelihood `theta >= 0` by `brentq` at every `z`, both ends and
+    /// the level by nested `brentq`), printed to 16 digits by its `--belt` option.
     #[test]
     fn the_belt_matches_an_independent_computation() {
-        for (z, lo, hi) in [
-            (2.1, 0.0, 0.9),
-            (2.3, 0.0, 2.22),
-            (2.6, 0.32, 3.16),
-            (3.0, 1.10, 3.82),
-            (3.5, 1.92, 4.44),
-            (4.0, 2.68, 4.98),
-            (5.0, 3.94, 5.98),
+        for (theta, p, z1, z2) in [
+            (0.0, ONE.p, 2.0, 2.446_184_446_560_112_6),
+            (0.5, ONE.p, 2.058_135_507_698_51, 2.697_510_877_885_788_4),
+            (1.0, ONE.p, 2.108_544_301_709_321, 2.951_460_690_115_273_3),
+            (2.0, ONE.p, 2.250_254_183_637_348, 3.556_028_593_029_551),
+            (3.5, ONE.p, 2.778_329_378_310_753_7, 4.637_471_682_555_389),
+            (0.0, THREE.p, 2.0, 3.840_385_148_234_583_7),
+            (1.0, THREE.p, 2.0, 4.333_802_813_570_431),
+            (3.0, THREE.p, 2.0, 5.837_775_065_702_25),
         ] {
-            let (l, h) = interval(z);
-            assert!((l - lo).abs() < 0.03, "z {z}: lo {l} against {lo}");
-            assert!((h - hi).abs() < 0.03, "z {z}: hi {h} against {hi}");
+            let (a, b) = belt(theta, p);
+            assert!(
+                (a - z1).abs() < 1e-8,
+                "theta {theta} p {p}: z1 {a} against {z1}"
+            );
+            assert!(
+                (b - z2).abs() < 1e-8,
+                "theta {theta} p {p}: z2 {b} against {z2}"
+            );
         }
     }
 
+    /// Monotone in z, and never empty: checked before `interval_at` clamps `lo` at 0.
     #[test]
     fn the_interval_grows_with_z_and_is_never_empty() {
-        let mut last = (0.0, 0.0);
-        for k in 0..=600 {
-            let z = T + 1e-6 + k as f64 * 0.01;
-            let (lo, hi) = interval(z);
-            assert!(hi > lo || (lo == 0.0 && hi >= 0.0), "z {z}: [{lo}, {hi}]");
-            assert!(lo >= last.0 - 1e-9 && hi >= last.1 - 1e-9, "z {z}");
-            last = (lo, hi);
+        for (level, cell) in [(&ONE, &ONE_TABLE), (&THREE, &THREE_TABLE)] {
+            let tab = table(level, cell);
+            let mut last = (0.0, 0.0);
+            for k in 0..=1400 {
+                let z = T + 1e-6 + k as f64 * 0.01;
+                let lo = crossing(tab, z, |b| b.1, z - level.half);
+                let hi = crossing(tab, z, |b| b.0, z + level.half);
+                assert!(hi >= lo && hi > 0.0, "z {z}: [{lo}, {hi}]");
+                assert!(lo >= last.0 - 1e-9 && hi >= last.1 - 1e-9, "z {z}");
+                last = (lo, hi);
+            }
         }
     }
 
     /// The property it is for: among the draws `z ~ N(theta, 1)` that pass `z > T`, the
-    /// interval covers `theta` in 68.27 % of them, for small and large `theta` alike
-    /// (the plain `z +- 1` never covers a `theta <= T - 1`: every selected `z` is above
-    /// `theta + 1`).
+    /// interval covers `theta` in 68.27 % of them (and the 3 sigma one in 99.73 %), for
+    /// small and large `theta` alike. (The plain `z +- 1` covers none at `theta <= 1`
+    /// and 81 % at `theta = 3`.)
     #[test]
     fn it_covers_the_truth_in_68_percent_of_the_selected_draws() {
         use crate::sim::rng::Stream;
         let mut rng = Stream::new(11, 0);
         for theta in [0.0, 0.5, 1.0, 2.0, 3.0, 5.0] {
-            let (mut n, mut covered, mut plain) = (0usize, 0usize, 0usize);
+            let (mut n, mut covered, mut outside_3) = (0usize, 0usize, 0usize);
             while n < 20_000 {
                 let z = theta + rng.normal();
                 if z <= T {
@@ -260,16 +320,18 @@ mod tests {
                 n += 1;
                 let (lo, hi) = interval(z);
                 covered += usize::from(lo <= theta && theta <= hi);
-                plain += usize::from((z - theta).abs() <= 1.0);
+                outside_3 += usize::from(coefficient_limit(z, 1.0) < theta);
             }
-            let (rate, plain) = (covered as f64 / n as f64, plain as f64 / n as f64);
+            let rate = covered as f64 / n as f64;
             assert!(
-                (rate - LEVEL).abs() < 0.015,
+                (rate - ONE.p).abs() < 0.015,
                 "theta {theta}: coverage {rate}"
             );
-            if theta <= T - 1.0 {
-                assert!(plain == 0.0, "theta {theta}: plain coverage {plain}");
-            }
+            // One side of a 99.73 % interval: at most 0.27 % (about 54 of 20,000).
+            assert!(
+                outside_3 <= 90,
+                "theta {theta}: {outside_3} above the 3 sigma limit"
+            );
         }
     }
 }

@@ -791,7 +791,7 @@ const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[
 /// Two-sided exact binomial test at 1 %: `covered` of `n` is consistent with a coverage
 /// of 68.27 %.
 fn consistent_with_one_sigma(covered: usize, n: usize) -> bool {
-    let p: f64 = 0.682_689_492_137_085_9;
+    let p = vgyro::estimation::allan::ONE_SIGMA;
     let ln_fact = |k: usize| (1..=k).map(|i| (i as f64).ln()).sum::<f64>();
     let pmf = |k: usize| {
         (ln_fact(n) - ln_fact(k) - ln_fact(n - k)

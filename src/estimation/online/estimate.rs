@@ -418,13 +418,11 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3],
         }
     });
     let ro = pass(&sd, MIN_SHARE);
-    let rel = ro.map(|r| match r {
-        Some((v, s)) if v > 0.0 && s / v < MAX_REL_SIGMA => s / v,
-        _ => f64::INFINITY,
-    });
+    // The read-offs that pass the detection threshold (step 3).
+    let selected = ro.map(|r| r.filter(|&(v, s)| v > 0.0 && s / v < MAX_REL_SIGMA));
     let est = |t: usize| -> Estimate {
-        match ro[t] {
-            Some((coef, s)) if rel[t].is_finite() => {
+        match selected[t] {
+            Some((coef, s)) => {
                 // Selected because coef > T s: the interval conditional on that
                 // (`selective`), in the coefficient, then its square roots.
                 let (lo, hi) = selective::coefficient_interval(coef, s);
@@ -450,9 +448,9 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3],
         bias_instability: est(1),
         rrw: est(2),
     };
-    let rrw_limit = match ro[2] {
-        Some((coef, s)) if rel[2].is_finite() => selective::coefficient_limit(coef, s).sqrt(),
-        _ => bound(2),
+    let rrw_limit = match selected[2] {
+        Some((coef, s)) => selective::coefficient_limit(coef, s).sqrt(),
+        None => bound(2),
     };
     (terms, c, sd, rrw_limit)
 }

@@ -533,8 +533,11 @@ fn uniform_chol(rho: f64) -> [[f64; N]; N] {
 
 /// The flicker model of the Monte Carlo: the simulator's sum of Gauss-Markov processes
 /// (`vgyro::sim::FlickerBank`, equal variances `B^2 D / pi`), here with four processes per
-/// decade of correlation time from 0.1 s to 3e5 s, so that the floor is flat (as that of
-/// 1/f noise is) between about 1 s and 3e4 s (checked in `mc_flicker_floor_is_flat`).
+/// decade of correlation time from 0.01 s to 3e6 s, so that the floor is flat (as that of
+/// 1/f noise is) to 1 % in AVAR between 1 s and 3e4 s (checked in
+/// `mc_flicker_floor_is_flat`). From 0.1 s (until stop 28) the bank's AVAR at 1 s was
+/// 0.90 of the floor: 0.3 % less AVAR at the ARW's read-off point than the truth says
+/// for the flicker-dominated gyro, a third of a sigma in 2 h.
 /// Each 1 Hz value is the exact mean of every process over its second
 /// ([`GmMeanStep`]), so a process faster than the mean is averaged as a real 1 s mean
 /// averages it. (Until stop 24 the bank started at 3 s and `mc_run` took each process's
@@ -548,8 +551,8 @@ fn mc_flicker_bank() -> vgyro::sim::FlickerBank {
     vgyro::sim::FlickerBank {
         tau_min_s: 1.0,
         tau_max_s: 3.0e4,
-        corr_times_s: (0..=26)
-            .map(|j| 0.1 * 10f64.powf(j as f64 / per_decade))
+        corr_times_s: (0..=34)
+            .map(|j| 0.01 * 10f64.powf(j as f64 / per_decade))
             .collect(),
         var_per_b2: d / std::f64::consts::PI,
     }
@@ -653,7 +656,7 @@ fn mc_flicker_floor_is_flat() {
     ] {
         let r = bank.model_adev(1.0, tau)
             / (2.0 * std::f64::consts::LN_2 / std::f64::consts::PI).sqrt();
-        assert!((r - 1.0).abs() < 0.06, "tau {tau}: floor ratio {r}");
+        assert!((r - 1.0).abs() < 0.006, "tau {tau}: floor ratio {r}");
     }
 }
 
@@ -774,19 +777,18 @@ impl Coverage {
 /// 0.05 of the band or pass a binomial test of its coverage against 68.27 %
 /// ([`consistent_with_one_sigma`]), so a known cell that gets worse fails too.
 ///
-/// - RRW of the RRW-dominated gyro in 10 min: measured in 11 of 600 gyro-runs (the
-///   longest usable tau, 66 s, is near the ARW/RRW crossover at 62 s), 6 covered. The
-///   band cannot be met at that count: with a calibrated interval the count lands in it
-///   (7 or 8 of 11) with probability 0.48. Before the selection-adjusted intervals
+/// - RRW of the RRW-dominated gyro in 10 min (the longest usable tau, 66 s, is near the
+///   ARW/RRW crossover at 62 s): measured in 1 of 600 gyro-runs, not covered, since the
+///   read-off's error is propagated through the refit (stop 28; 11 of 600 before it, 6
+///   covered). Before the selection-adjusted intervals
 ///   (`src/estimation/online/selective.rs`) none of the measured runs was covered (3 of
 ///   300 on seeds 0-99, 10 on seeds 1000-1099).
-/// - ARW of the flicker-dominated gyro in 40 min: 0.60 (rms z 1.09): at the band's edge,
-///   its sigma about 9 % small; a read-off far above its threshold, which the selection
-///   adjustment does not move.
-const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[
-    ("flicker-dominated", 2400, "ARW"),
-    ("RRW-dominated", 600, "RRW"),
-];
+///
+/// The ARW of the flicker-dominated gyro in 40 min (0.60 until stop 28) left this list
+/// when the simulated flicker was made flat down to 1 s (`mc_flicker_bank`) and the
+/// read-off's error propagated through the refit (`src/estimation/online/estimate.rs`,
+/// step 2): 0.665.
+const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[("RRW-dominated", 600, "RRW")];
 
 /// Two-sided exact binomial test at 1 %: `covered` of `n` is consistent with a coverage
 /// of 68.27 %.
@@ -1006,8 +1008,8 @@ fn mc_retuned_filter_is_not_worse_at_the_configured_bandwidth() {
             );
         }
     }
-    // Both parts hold: white worst 1.0000, drift worst 1.023 on 2026-12-25 (1.021 on
-    // 2026-12-24, before the selection-adjusted intervals). Before the
+    // Both parts hold: white worst 1.0000, drift worst 1.018 at stop 28 (1.023 at stop
+    // 27, 1.021 on 2026-12-24, before the selection-adjusted intervals). Before the
     // drift check of `retune.rs` the step-bounded retunes, raising the resolved K_i and
     // not the others, took single runs to 3.8x the start-up design's drift (RRW-dominated,
     // 40 min) and 2.0x (flicker-dominated, 2 h).

@@ -24,16 +24,27 @@
 //!    model AVAR (its contribution exceeds all the others') and at least 9 independent
 //!    clusters (relative ADEV error `1 / sqrt(2 (M - 1))` <= 25 %), take the one where
 //!    the coefficient `(AVAR - others) / basis` has the smallest relative standard error.
-//!    That error adds in quadrature the point's own, `AVAR_model sqrt(2 / edf)` (edf:
-//!    NIST SP 1065 for the dominant term's alpha, summed over runs and pooled axes), and
-//!    that of every subtracted term (first-order propagation, GUM, JCGM 100:2008 5.1):
-//!    a term of the model by its own standard error at its best point, dominant or not
-//!    (a first pass without propagation; at most the coefficient itself), a term outside
-//!    the model (its coefficient came out negative) by its bound (step 4) over
-//!    `sqrt(3)`, the standard deviation of a value anywhere between zero and the bound
-//!    (its best point's standard error instead, tried, let flicker be "measured" in 10
-//!    min of the RRW-dominated gyro again). This is what keeps flicker from being "measured" in 10 min of an
-//!    RRW-dominated gyro: the RRW it cannot be told from is subtracted with its error.
+//!    That error is propagated to first order (GUM, JCGM 100:2008 5.1) through the
+//!    refit: its coefficients are linear in the Allan points (`c = G y` at the refit's
+//!    weights), so the read-off `(AVAR_p - sum_o basis_o c_o) / basis` is `h . y`, of
+//!    variance `sum_k h_k^2 var_k` with `var_k = AVAR_model^2 2 / edf` (edf: NIST SP 1065
+//!    for the dominant term's alpha, summed over runs and pooled axes; the points taken
+//!    as independent). This holds the subtracted terms' errors and their correlation with
+//!    the point itself, which the refit used too. (Until stop 28 each subtracted term's
+//!    standard error at its own best point was added in quadrature instead: the error of
+//!    the 40 min ARW of the flicker-dominated gyro correlated +0.12 to +0.27 with that of
+//!    the flicker subtracted from it, and its sigma came out 2-6 % small.) A term
+//!    outside the model (its coefficient came out negative) is subtracted as zero and
+//!    adds `(bound basis)^2 / 3`, a value anywhere between zero and its bound (step 4).
+//!    That is wide when the term lies far below the others (the 40 min BI of the
+//!    flicker-dominated gyro covers 0.76, its RRW bounded only by the flicker floor), but
+//!    two narrower limits were worse: the unconstrained three-term fit's `max(c, 0) + 3
+//!    sigma` (when below the bound) brought that BI to 0.71, and let single retunes of
+//!    the RRW-dominated gyro reach 1.15 x the start-up filter's drift (40 min); the fit's
+//!    standard error alone let flicker be "measured" in 10 and 40 min of the
+//!    RRW-dominated gyro (54 and 5 of 600 runs, the latter 2.9 sigmas
+//!    high). Subtracting the RRW it cannot be told from with its error is what keeps
+//!    flicker from being "measured" in 10 min of an RRW-dominated gyro.
 //! 3. The term is *measured* when that coefficient exceeds twice its standard error. Its
 //!    interval is then the one conditional on that selection ([`super::selective`]: the
 //!    truncated-normal model of post-selection inference with the Feldman-Cousins
@@ -56,8 +67,9 @@
 //! RRW; cross: the pair fit's). rho_b is the pair fit's `b_ij / sqrt(b_ii b_jj)`. Each sigma
 //! is the larger of the pair fit's and Fisher's `(1 - rho^2) / sqrt(n)` at that point (`n`
 //! from its edf and share as in step 2), the latter with the subtracted terms' errors
-//! added in quadrature as in step 2 (cross: the pair fit's standard deviations; auto:
-//! the first pass's, `rho / 2` of each relative error). The single point replaced the fit
+//! added in quadrature (cross: the pair fit's standard deviations; auto: each term's
+//! standard error at its own best point, outside the model its bound over `sqrt(3)`,
+//! `rho / 2` of each relative error). The single point replaced the fit
 //! ratio for rho_n because the fit's error at 2 h and more was 20 % above its sigma
 //! (coverage 0.55-0.59), the point's is not. The retune ([`super::retune`]) moves
 //! a scale parameter to a measured value, lowers it to a bound that is below it, never
@@ -270,37 +282,125 @@ fn term_basis(t: usize, tau: f64) -> f64 {
     [1.0 / tau, TWO_LN2_OVER_PI, tau / 3.0][t]
 }
 
+/// How a read-off's error propagates (module doc, step 2): the refit's coefficients are
+/// linear in the Allan points, `c = G y` (weighted least squares at the refit model's
+/// weights), so a read-off `(y_p - sum_o basis_o(tau_p) c_o) / b` is `h . y` and its
+/// variance `sum_k h_k^2 var_k`, with `var_k = AVAR_model^2 2 / edf` the point's own;
+/// a term outside the model adds `out_sd[o]` (a standard deviation of coefficient `o`)
+/// times its basis, in quadrature.
+struct Propagation {
+    /// The model's terms (0 N, 1 B, 2 K), one row of `gain` each.
+    cols: Vec<usize>,
+    /// `cols x points`.
+    gain: nalgebra::DMatrix<f64>,
+    var: Vec<f64>,
+    out_sd: [f64; 3],
+}
+
+impl Propagation {
+    fn new(pts: &[Point], c: &[f64; 5], set: u8, out_sd: [f64; 3]) -> Option<Self> {
+        let cols: Vec<usize> = (0..3).filter(|t| set & (1 << t) != 0).collect();
+        let var: Vec<f64> = pts.iter().map(|p| point_var(p, c)).collect();
+        let x = nalgebra::DMatrix::from_fn(pts.len(), cols.len(), |k, j| {
+            term_basis(cols[j], pts[k].tau)
+        });
+        // X' W with W = diag(1 / var); columns scaled to unit weighted norm for the
+        // inverse (the basis values span 10 decades).
+        let xtw = nalgebra::DMatrix::from_fn(cols.len(), pts.len(), |j, k| x[(k, j)] / var[k]);
+        let scale = nalgebra::DVector::from_fn(cols.len(), |j, _| {
+            (0..pts.len())
+                .map(|k| x[(k, j)] * x[(k, j)] / var[k])
+                .sum::<f64>()
+                .sqrt()
+        });
+        let d = nalgebra::DMatrix::from_diagonal(&scale.map(|v| 1.0 / v));
+        let normal = &d * &xtw * &x * &d;
+        let gain = &d * normal.try_inverse()? * &d * xtw;
+        gain.iter().all(|v| v.is_finite()).then_some(Self {
+            cols,
+            gain,
+            var,
+            out_sd,
+        })
+    }
+
+    /// Standard deviation of the fitted coefficient of term `t` (infinite if not fitted).
+    #[cfg(test)]
+    fn coef_sd(&self, t: usize) -> f64 {
+        self.cols
+            .iter()
+            .position(|&o| o == t)
+            .map_or(f64::INFINITY, |j| {
+                (0..self.var.len())
+                    .map(|k| self.gain[(j, k)].powi(2) * self.var[k])
+                    .sum::<f64>()
+                    .sqrt()
+            })
+    }
+
+    /// Variance of the read-off of term `t` at point `p` (in AVAR units, before the
+    /// division by the basis).
+    fn read_off_var(&self, pts: &[Point], t: usize, p: usize) -> f64 {
+        let tau = pts[p].tau;
+        let inside: f64 = (0..pts.len())
+            .map(|k| {
+                let through_fit: f64 = self
+                    .cols
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &o)| o != t)
+                    .map(|(j, &o)| term_basis(o, tau) * self.gain[(j, k)])
+                    .sum();
+                let h = f64::from(u8::from(k == p)) - through_fit;
+                h * h * self.var[k]
+            })
+            .sum();
+        let outside: f64 = (0..3)
+            .filter(|&o| o != t && !self.cols.contains(&o))
+            .map(|o| (self.out_sd[o] * term_basis(o, tau)).powi(2))
+            .sum();
+        inside + outside
+    }
+}
+
+/// The own variance of a point's AVAR under the model `c`, `AVAR_model^2 2 / edf` (edf of
+/// the dominant term; the model floored at a tenth of the data, as in the refit).
+fn point_var(p: &Point, c: &[f64; 5]) -> f64 {
+    let m: f64 = model_terms(c, p.tau).iter().sum::<f64>().max(0.1 * p.avar);
+    let edf = p.edf[dominant(c, p.tau)].max(1.0);
+    m * m * 2.0 / edf
+}
+
 /// Read-off of term `t` at its most informative Allan point (module doc, "Measured or
 /// bound"): among the points where the model `c` gives the term at least `min_share` of
 /// the AVAR, the one where the coefficient `(AVAR - others) / basis` has the smallest
-/// relative standard error. That error is the point's own, `model AVAR sqrt(2 / edf)`,
-/// and the subtracted terms', `other_sd[o]` (a standard deviation of coefficient `o`)
-/// times its basis, added in quadrature. `None` when no point has the term dominant.
+/// relative standard error. That error is propagated through the refit by `prop`
+/// ([`Propagation`]), or is the point's own alone when `prop` is `None`. `None` when no
+/// point has the term dominant.
 fn read_off(
     pts: &[Point],
     c: &[f64; 5],
     t: usize,
-    other_sd: &[f64; 3],
+    prop: Option<&Propagation>,
     min_share: f64,
 ) -> Option<(f64, f64)> {
-    let basis = |tau: f64| [1.0 / tau, TWO_LN2_OVER_PI, tau / 3.0][t];
     pts.iter()
-        .filter_map(|p| {
+        .enumerate()
+        .filter_map(|(k, p)| {
             let total: f64 = model_terms(c, p.tau).iter().sum();
             let share = term_avar(c, t, p.tau) / total;
             let edf = p.edf[dominant(c, p.tau)];
             if !(share >= min_share && share > 0.0 && edf > 0.0 && p.clusters >= MIN_CLUSTERS) {
                 return None;
             }
-            let own = total * total * 2.0 / edf;
-            let subtracted: f64 = (0..3)
-                .filter(|&o| o != t)
-                .map(|o| (other_sd[o] * term_basis(o, p.tau)).powi(2))
-                .sum();
+            let var = match prop {
+                Some(prop) => prop.read_off_var(pts, t, k),
+                None => point_var(p, c),
+            };
             let others = total - term_avar(c, t, p.tau);
-            let b = basis(p.tau);
+            let b = term_basis(t, p.tau);
             let coef = (p.avar - others) / b;
-            let sigma = (own + subtracted).sqrt() / b;
+            let sigma = var.sqrt() / b;
             Some((sigma / term_avar(c, t, p.tau) * b, coef, sigma))
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -392,32 +492,30 @@ fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3],
         }
     };
     // Every term of the model stays in it, resolved or not: an unresolved term is a
-    // nuisance whose fitted share is still subtracted from the others' read-offs.
-    // First each term's own standard error at its best point, dominant or not (at most
-    // the coefficient itself); then the read-offs with those errors propagated.
-    let pass = |other_sd: &[f64; 3], min_share: f64| {
-        [0, 1, 2].map(|t| {
-            if set & (1 << t) != 0 {
-                read_off(pts, &c, t, other_sd, min_share)
-            } else {
-                None
-            }
-        })
-    };
+    // nuisance whose fitted share is still subtracted from the others' read-offs, with
+    // the error of the refit that gave it (`Propagation`).
+    let in_model = |t: usize| set & (1 << t) != 0;
     // Each bound once (its chi-square quantiles are the costly part of a fit).
     let bounds: [std::cell::OnceCell<f64>; 3] = Default::default();
     let bound = |t: usize| *bounds[t].get_or_init(|| upper_bound(pts, &c, t));
-    let own = pass(&[0.0; 3], 0.0);
+    // A term's standard deviation as a subtracted term: outside the model (subtracted
+    // as 0), anywhere between 0 and its bound (uniform, RMS about 0 `bound / sqrt(3)`);
+    // in the model, for the pair fits' sigmas only, its own standard error at its best
+    // point, dominant or not (at most the coefficient itself).
     let sd = [0, 1, 2].map(|t| {
         let coef = c[TERMS[t].0];
-        if set & (1 << t) == 0 {
-            // Outside the model: anywhere between 0 and its bound (uniform).
-            bound(t).powi(2) / 3f64.sqrt()
+        if in_model(t) {
+            read_off(pts, &c, t, None, 0.0).map_or(coef, |(_, s)| s.min(coef))
         } else {
-            own[t].map_or(coef, |(_, s)| s.min(coef))
+            bound(t).powi(2) / 3f64.sqrt()
         }
     });
-    let ro = pass(&sd, MIN_SHARE);
+    let out_sd = [0, 1, 2].map(|t| if in_model(t) { 0.0 } else { sd[t] });
+    let prop = Propagation::new(pts, &c, set, out_sd);
+    let ro = [0, 1, 2].map(|t| {
+        let prop = prop.as_ref()?;
+        in_model(t).then(|| read_off(pts, &c, t, Some(prop), MIN_SHARE))?
+    });
     // The read-offs that pass the detection threshold (step 3).
     let selected = ro.map(|r| r.filter(|&(v, s)| v > 0.0 && s / v < MAX_REL_SIGMA));
     let est = |t: usize| -> Estimate {
@@ -850,6 +948,79 @@ mod tests {
             .collect();
         let (beta, _) = wls(&rows, 2).unwrap();
         assert!((beta[0] - 2.0).abs() < 1e-12 && (beta[1] - 0.5).abs() < 1e-12);
+    }
+
+    /// The read-off's sigma through the refit (`Propagation`) against the spread of the
+    /// read-off when the Allan points scatter independently by their stated variance and
+    /// the refit is redone on every draw; the sum in quadrature of the subtracted terms'
+    /// own errors (the rule until stop 28) is off here because the point read is also
+    /// one the refit used.
+    #[test]
+    fn read_off_sigma_is_propagated_through_the_refit() {
+        // N^2 = 1e-8, B^2 = 1e-8, K^2 = 3e-11 (SI), octave taus 1..512 s, 48000 s pooled.
+        let c = [0.0, 1e-8, 1e-8, 3e-11, 0.0];
+        let truth: Vec<Point> = (0..10)
+            .map(|k| {
+                let m = 1usize << k;
+                let tau = m as f64;
+                let clusters = 48000.0 / tau;
+                Point {
+                    tau,
+                    m,
+                    avar: model_terms(&c, tau).iter().sum(),
+                    edf: [0.667 * clusters, 0.9 * clusters, 1.2 * clusters],
+                    clusters,
+                }
+            })
+            .collect();
+        let prop = Propagation::new(&truth, &c, 0b111, [0.0; 3]).unwrap();
+        let mut rng = crate::sim::rng::Stream::new(7, 1);
+        for t in [0usize, 1] {
+            let (_, predicted) = read_off(&truth, &c, t, Some(&prop), MIN_SHARE).unwrap();
+            let at = (0..truth.len())
+                .find(|&k| {
+                    let var = prop.read_off_var(&truth, t, k);
+                    (var.sqrt() / term_basis(t, truth[k].tau) - predicted).abs() < 1e-9 * predicted
+                })
+                .unwrap();
+            let draws: Vec<f64> = (0..4000)
+                .map(|_| {
+                    let pts: Vec<Point> = truth
+                        .iter()
+                        .map(|p| Point {
+                            avar: p.avar + point_var(p, &c).sqrt() * rng.normal(),
+                            ..*p
+                        })
+                        .collect();
+                    let fit = refit(&pts, &c, 0b111).unwrap();
+                    let p = &pts[at];
+                    let others: f64 =
+                        model_terms(&fit, p.tau).iter().sum::<f64>() - term_avar(&fit, t, p.tau);
+                    (p.avar - others) / term_basis(t, p.tau)
+                })
+                .collect();
+            let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+            let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>()
+                / (draws.len() - 1) as f64)
+                .sqrt();
+            // 4000 draws: the sd is known to about 1.1 %.
+            assert!(
+                (sd / predicted - 1.0).abs() < 0.05,
+                "term {t}: spread {sd:e}, propagated {predicted:e}"
+            );
+            // The old rule: own error plus each subtracted coefficient's refit error.
+            let own = point_var(&truth[at], &c);
+            let quad: f64 = (0..3)
+                .filter(|&o| o != t)
+                .map(|o| (prop.coef_sd(o) * term_basis(o, truth[at].tau)).powi(2))
+                .sum();
+            let old = (own + quad).sqrt() / term_basis(t, truth[at].tau);
+            println!("term {t}: spread {sd:e} propagated {predicted:e} quadrature {old:e}");
+            assert!(
+                (old / sd - 1.0).abs() > 0.05,
+                "term {t}: quadrature {old:e}"
+            );
+        }
     }
 
     #[test]

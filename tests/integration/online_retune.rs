@@ -534,7 +534,7 @@ fn uniform_chol(rho: f64) -> [[f64; N]; N] {
 /// The flicker model of the Monte Carlo: the simulator's sum of Gauss-Markov processes
 /// (`vgyro::sim::FlickerBank`, equal variances `B^2 D / pi`), here with four processes per
 /// decade of correlation time from 0.01 s to 3e6 s, so that the floor is flat (as that of
-/// 1/f noise is) to 1 % in AVAR between 1 s and 3e4 s (checked in
+/// 1/f noise is) to 1.1 % in AVAR between 1 s and 3e4 s (checked in
 /// `mc_flicker_floor_is_flat`). From 0.1 s (until stop 28) the bank's AVAR at 1 s was
 /// 0.90 of the floor: 0.3 % less AVAR at the ARW's read-off point than the truth says
 /// for the flicker-dominated gyro, a third of a sigma in 2 h.
@@ -775,20 +775,19 @@ impl Coverage {
 /// Cells (gyro family, run length s, term) where the band of issue 18 item 3 is NOT met
 /// (this test, 200 seeds; docs/eval/RESULTS.md has the table). Each must still be within
 /// 0.05 of the band or pass a binomial test of its coverage against 68.27 %
-/// ([`consistent_with_one_sigma`]), so a known cell that gets worse fails too.
+/// ([`consistent_with_one_sigma`]), so a known cell that gets worse fails too. The 8 h
+/// test treats every cell so.
 ///
-/// - RRW of the RRW-dominated gyro in 10 min (the longest usable tau, 66 s, is near the
-///   ARW/RRW crossover at 62 s): measured in 1 of 600 gyro-runs, not covered, since the
-///   read-off's error is propagated through the refit (stop 28; 11 of 600 before it, 6
-///   covered). Before the selection-adjusted intervals
-///   (`src/estimation/online/selective.rs`) none of the measured runs was covered (3 of
-///   300 on seeds 0-99, 10 on seeds 1000-1099).
-///
-/// The ARW of the flicker-dominated gyro in 40 min (0.60 until stop 28) left this list
-/// when the simulated flicker was made flat down to 1 s (`mc_flicker_bank`) and the
-/// read-off's error propagated through the refit (`src/estimation/online/estimate.rs`,
-/// step 2): 0.665.
-const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[("RRW-dominated", 600, "RRW")];
+/// None since stop 28. The ARW of the flicker-dominated gyro in 40 min (0.60 until then)
+/// came inside when the simulated flicker was made flat down to 1 s (`mc_flicker_bank`)
+/// and the read-off's error propagated through the refit
+/// (`src/estimation/online/estimate.rs`, step 2). The RRW of the RRW-dominated gyro in
+/// 10 min (listed since stop 24; its longest usable tau, 66 s, is near the ARW/RRW
+/// crossover at 62 s) is now measured in 1 of 600 gyro-runs, below the 10 at which a
+/// cell's coverage is checked (11 of 600, 6 covered, before; before the
+/// selection-adjusted intervals of `src/estimation/online/selective.rs` none of the
+/// measured runs was covered).
+const MC_KNOWN_SHORT: &[(&str, usize, &str)] = &[];
 
 /// Two-sided exact binomial test at 1 %: `covered` of `n` is consistent with a coverage
 /// of 68.27 %.

@@ -35,10 +35,12 @@
 //!    the 40 min ARW of the flicker-dominated gyro correlated +0.12 to +0.27 with that of
 //!    the flicker subtracted from it, and its sigma came out 2-6 % small.) A term
 //!    outside the model (its coefficient came out negative) is subtracted as zero and
-//!    adds `(bound basis)^2 / 3`, a value anywhere between zero and its bound (step 4).
-//!    That is wide when the term lies far below the others (the 40 min BI of the
-//!    flicker-dominated gyro covers 0.76, its RRW bounded only by the flicker floor), but
-//!    two narrower limits were worse: the unconstrained three-term fit's `max(c, 0) + 3
+//!    adds `(bound basis)^2 / 3` at the point read, a value anywhere between zero and its
+//!    bound (step 4), not propagated through the refit. That is wide when the term lies
+//!    far below the others (the 40 min BI of the flicker-dominated gyro covers 0.76, its
+//!    RRW bounded only by the flicker floor); propagating it through the refit too
+//!    (`h . basis_o`, the first-order rule for a term present at that level) made it 0.78.
+//!    Two narrower limits were worse: the unconstrained three-term fit's `max(c, 0) + 3
 //!    sigma` (when below the bound) brought that BI to 0.71, and let single retunes of
 //!    the RRW-dominated gyro reach 1.15 x the start-up filter's drift (40 min); the fit's
 //!    standard error alone let flicker be "measured" in 10 and 40 min of the
@@ -286,8 +288,8 @@ fn term_basis(t: usize, tau: f64) -> f64 {
 /// linear in the Allan points, `c = G y` (weighted least squares at the refit model's
 /// weights), so a read-off `(y_p - sum_o basis_o(tau_p) c_o) / b` is `h . y` and its
 /// variance `sum_k h_k^2 var_k`, with `var_k = AVAR_model^2 2 / edf` the point's own;
-/// a term outside the model adds `out_sd[o]` (a standard deviation of coefficient `o`)
-/// times its basis, in quadrature.
+/// a term outside the model, `out_sd[o]` (a standard deviation of coefficient `o` about
+/// 0), adds `(out_sd[o] basis_o(tau_p))^2`, at the point read only.
 struct Propagation {
     /// The model's terms (0 N, 1 B, 2 K), one row of `gain` each.
     cols: Vec<usize>,
@@ -315,7 +317,7 @@ impl Propagation {
         });
         let d = nalgebra::DMatrix::from_diagonal(&scale.map(|v| 1.0 / v));
         let normal = &d * &xtw * &x * &d;
-        let gain = &d * normal.try_inverse()? * &d * xtw;
+        let gain = &d * invert_scaled(normal)? * &d * xtw;
         gain.iter().all(|v| v.is_finite()).then_some(Self {
             cols,
             gain,
@@ -324,25 +326,11 @@ impl Propagation {
         })
     }
 
-    /// Standard deviation of the fitted coefficient of term `t` (infinite if not fitted).
-    #[cfg(test)]
-    fn coef_sd(&self, t: usize) -> f64 {
-        self.cols
-            .iter()
-            .position(|&o| o == t)
-            .map_or(f64::INFINITY, |j| {
-                (0..self.var.len())
-                    .map(|k| self.gain[(j, k)].powi(2) * self.var[k])
-                    .sum::<f64>()
-                    .sqrt()
-            })
-    }
-
     /// Variance of the read-off of term `t` at point `p` (in AVAR units, before the
     /// division by the basis).
     fn read_off_var(&self, pts: &[Point], t: usize, p: usize) -> f64 {
         let tau = pts[p].tau;
-        let inside: f64 = (0..pts.len())
+        let h: Vec<f64> = (0..pts.len())
             .map(|k| {
                 let through_fit: f64 = self
                     .cols
@@ -351,10 +339,11 @@ impl Propagation {
                     .filter(|&(_, &o)| o != t)
                     .map(|(j, &o)| term_basis(o, tau) * self.gain[(j, k)])
                     .sum();
-                let h = f64::from(u8::from(k == p)) - through_fit;
-                h * h * self.var[k]
+                f64::from(u8::from(k == p)) - through_fit
             })
-            .sum();
+            .collect();
+        let inside: f64 = h.iter().zip(&self.var).map(|(h, v)| h * h * v).sum();
+        // A term outside the model enters at the point read only (module doc, step 2).
         let outside: f64 = (0..3)
             .filter(|&o| o != t && !self.cols.contains(&o))
             .map(|o| (self.out_sd[o] * term_basis(o, tau)).powi(2))
@@ -425,12 +414,7 @@ fn refit(pts: &[Point], c: &[f64; 5], set: u8) -> Result<[f64; 5], Option<usize>
                 for (k, &t) in cols.iter().enumerate() {
                     x[k] = basis[t];
                 }
-                let m: f64 = model_terms(&model, p.tau)
-                    .iter()
-                    .sum::<f64>()
-                    .max(0.1 * p.avar);
-                let edf = p.edf[dominant(&model, p.tau)].max(1.0);
-                (x, p.avar, 1.0 / (m * (2.0 / edf).sqrt()))
+                (x, p.avar, 1.0 / point_var(p, &model).sqrt())
             })
             .collect();
         let (beta, _) = wls(&rows, cols.len()).ok_or(None)?;
@@ -472,9 +456,12 @@ fn upper_bound(pts: &[Point], c: &[f64; 5], t: usize) -> f64 {
     }
 }
 
-/// The measured-or-bound rule of the module doc on one curve: N, B, K and the
-/// coefficients (Q and R zero) of the refit on the model's terms (resolved or not), and
-/// the standard deviation of each coefficient as a subtracted term (step 2).
+/// The measured-or-bound rule of the module doc on one curve: N, B, K, the coefficients
+/// (Q and R zero) of the refit on the model's terms (resolved or not), the standard
+/// deviation of each coefficient as a subtracted term in the pair fits' sigmas (in the
+/// model: its own error at its best point, [`point_var`]; outside: step 2's uniform), and
+/// K's 99.73 % limit. When the refit's gain cannot be formed (singular design) every
+/// term is reported as a bound.
 fn resolve(pts: &[Point], fit: &NoiseFit) -> (TermEstimates, [f64; 5], [f64; 3], f64) {
     let mut set: u8 = (0..3)
         .filter(|&t| fit.coeffs[TERMS[t].0] > 0.0)
@@ -623,7 +610,20 @@ fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3
 /// Inverse of the leading `n x n` block (n <= 3) by nalgebra's LU with partial pivoting;
 /// `None` if a pivot is below 1e-12 (near singular: the columns are scaled to unit norm).
 fn invert(a: &[[f64; 3]; 3], n: usize) -> Option<[[f64; 3]; 3]> {
-    let lu = nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]).lu();
+    let inv = invert_scaled(nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]))?;
+    let mut out = [[0.0; 3]; 3];
+    for i in 0..n {
+        for j in 0..n {
+            out[i][j] = inv[(i, j)];
+        }
+    }
+    Some(out)
+}
+
+/// Inverse of a matrix whose columns are scaled to unit norm, by nalgebra's LU with
+/// partial pivoting; `None` if a pivot is below 1e-12 (near singular).
+fn invert_scaled(a: nalgebra::DMatrix<f64>) -> Option<nalgebra::DMatrix<f64>> {
+    let lu = a.lu();
     if lu
         .u()
         .diagonal()
@@ -632,14 +632,7 @@ fn invert(a: &[[f64; 3]; 3], n: usize) -> Option<[[f64; 3]; 3]> {
     {
         return None;
     }
-    let inv = lu.try_inverse()?;
-    let mut out = [[0.0; 3]; 3];
-    for i in 0..n {
-        for j in 0..n {
-            out[i][j] = inv[(i, j)];
-        }
-    }
-    Some(out)
+    lu.try_inverse()
 }
 
 fn model_avar(fit: &NoiseFit, tau: f64) -> f64 {
@@ -952,75 +945,85 @@ mod tests {
 
     /// The read-off's sigma through the refit (`Propagation`) against the spread of the
     /// read-off when the Allan points scatter independently by their stated variance and
-    /// the refit is redone on every draw; the sum in quadrature of the subtracted terms'
-    /// own errors (the rule until stop 28) is off here because the point read is also
-    /// one the refit used.
+    /// the refit is redone on every draw: a full model, and one without flicker (gain
+    /// rows not in term order).
     #[test]
     fn read_off_sigma_is_propagated_through_the_refit() {
-        // N^2 = 1e-8, B^2 = 1e-8, K^2 = 3e-11 (SI), octave taus 1..512 s, 48000 s pooled.
-        let c = [0.0, 1e-8, 1e-8, 3e-11, 0.0];
-        let truth: Vec<Point> = (0..10)
-            .map(|k| {
-                let m = 1usize << k;
-                let tau = m as f64;
-                let clusters = 48000.0 / tau;
-                Point {
-                    tau,
-                    m,
-                    avar: model_terms(&c, tau).iter().sum(),
-                    edf: [0.667 * clusters, 0.9 * clusters, 1.2 * clusters],
-                    clusters,
-                }
-            })
-            .collect();
-        let prop = Propagation::new(&truth, &c, 0b111, [0.0; 3]).unwrap();
+        // Octave taus 1..512 s, 48000 s pooled; SI coefficients.
+        let points = |c: &[f64; 5]| -> Vec<Point> {
+            (0..10)
+                .map(|k| {
+                    let m = 1usize << k;
+                    let tau = m as f64;
+                    let clusters = 48000.0 / tau;
+                    Point {
+                        tau,
+                        m,
+                        avar: model_terms(c, tau).iter().sum(),
+                        edf: [0.667 * clusters, 0.9 * clusters, 1.2 * clusters],
+                        clusters,
+                    }
+                })
+                .collect()
+        };
         let mut rng = crate::sim::rng::Stream::new(7, 1);
-        for t in [0usize, 1] {
-            let (_, predicted) = read_off(&truth, &c, t, Some(&prop), MIN_SHARE).unwrap();
-            let at = (0..truth.len())
-                .find(|&k| {
-                    let var = prop.read_off_var(&truth, t, k);
-                    (var.sqrt() / term_basis(t, truth[k].tau) - predicted).abs() < 1e-9 * predicted
-                })
-                .unwrap();
-            let draws: Vec<f64> = (0..4000)
-                .map(|_| {
-                    let pts: Vec<Point> = truth
-                        .iter()
-                        .map(|p| Point {
-                            avar: p.avar + point_var(p, &c).sqrt() * rng.normal(),
-                            ..*p
-                        })
-                        .collect();
-                    let fit = refit(&pts, &c, 0b111).unwrap();
-                    let p = &pts[at];
-                    let others: f64 =
-                        model_terms(&fit, p.tau).iter().sum::<f64>() - term_avar(&fit, t, p.tau);
-                    (p.avar - others) / term_basis(t, p.tau)
-                })
-                .collect();
-            let mean = draws.iter().sum::<f64>() / draws.len() as f64;
-            let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>()
-                / (draws.len() - 1) as f64)
-                .sqrt();
-            // 4000 draws: the sd is known to about 1.1 %.
-            assert!(
-                (sd / predicted - 1.0).abs() < 0.05,
-                "term {t}: spread {sd:e}, propagated {predicted:e}"
-            );
-            // The old rule: own error plus each subtracted coefficient's refit error.
-            let own = point_var(&truth[at], &c);
-            let quad: f64 = (0..3)
-                .filter(|&o| o != t)
-                .map(|o| (prop.coef_sd(o) * term_basis(o, truth[at].tau)).powi(2))
-                .sum();
-            let old = (own + quad).sqrt() / term_basis(t, truth[at].tau);
-            println!("term {t}: spread {sd:e} propagated {predicted:e} quadrature {old:e}");
-            assert!(
-                (old / sd - 1.0).abs() > 0.05,
-                "term {t}: quadrature {old:e}"
-            );
-        }
+        // `subtracting`: the terms whose read-off subtracts enough that the point's own
+        // error alone is more than 10 % short.
+        let mut check = |c: [f64; 5], set: u8, terms: &[usize], subtracting: &[usize]| {
+            let truth = points(&c);
+            let prop = Propagation::new(&truth, &c, set, [0.0; 3]).unwrap();
+            for &t in terms {
+                let (_, predicted) = read_off(&truth, &c, t, Some(&prop), MIN_SHARE).unwrap();
+                let at = (0..truth.len())
+                    .find(|&k| {
+                        let var = prop.read_off_var(&truth, t, k);
+                        (var.sqrt() / term_basis(t, truth[k].tau) - predicted).abs()
+                            < 1e-9 * predicted
+                    })
+                    .unwrap();
+                let draws: Vec<f64> = (0..4000)
+                    .map(|_| {
+                        let pts: Vec<Point> = truth
+                            .iter()
+                            .map(|p| Point {
+                                avar: p.avar + point_var(p, &c).sqrt() * rng.normal(),
+                                ..*p
+                            })
+                            .collect();
+                        let fit = refit(&pts, &c, set).unwrap();
+                        let p = &pts[at];
+                        let others: f64 = model_terms(&fit, p.tau).iter().sum::<f64>()
+                            - term_avar(&fit, t, p.tau);
+                        (p.avar - others) / term_basis(t, p.tau)
+                    })
+                    .collect();
+                let mean = draws.iter().sum::<f64>() / draws.len() as f64;
+                let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>()
+                    / (draws.len() - 1) as f64)
+                    .sqrt();
+                // 4000 draws: the sd is known to about 1.1 %.
+                assert!(
+                    (sd / predicted - 1.0).abs() < 0.05,
+                    "set {set:b} term {t}: spread {sd:e}, propagated {predicted:e}"
+                );
+                let own = point_var(&truth[at], &c).sqrt() / term_basis(t, truth[at].tau);
+                println!(
+                    "set {set:b} term {t}: spread / propagated {:.4}, / own {:.4}",
+                    sd / predicted,
+                    sd / own
+                );
+                if subtracting.contains(&t) {
+                    assert!(
+                        sd / own > 1.1,
+                        "set {set:b} term {t}: own {own:e}, spread {sd:e}"
+                    );
+                }
+            }
+        };
+        // N^2 = 1e-8, B^2 = 1e-8, K^2 = 3e-11.
+        check([0.0, 1e-8, 1e-8, 3e-11, 0.0], 0b111, &[0, 1, 2], &[0, 1]);
+        // No flicker in the model (gain rows N, K).
+        check([0.0, 1e-8, 0.0, 3e-11, 0.0], 0b101, &[0, 2], &[]);
     }
 
     #[test]

@@ -306,19 +306,8 @@ impl Propagation {
         let x = nalgebra::DMatrix::from_fn(pts.len(), cols.len(), |k, j| {
             term_basis(cols[j], pts[k].tau)
         });
-        // X' W with W = diag(1 / var); columns scaled to unit weighted norm for the
-        // inverse (the basis values span 10 decades).
-        let xtw = nalgebra::DMatrix::from_fn(cols.len(), pts.len(), |j, k| x[(k, j)] / var[k]);
-        let scale = nalgebra::DVector::from_fn(cols.len(), |j, _| {
-            (0..pts.len())
-                .map(|k| x[(k, j)] * x[(k, j)] / var[k])
-                .sum::<f64>()
-                .sqrt()
-        });
-        let d = nalgebra::DMatrix::from_diagonal(&scale.map(|v| 1.0 / v));
-        let normal = &d * &xtw * &x * &d;
-        let gain = &d * invert_scaled(normal)? * &d * xtw;
-        gain.iter().all(|v| v.is_finite()).then_some(Self {
+        let (gain, _) = wls_gain(&x, &var)?;
+        Some(Self {
             cols,
             gain,
             var,
@@ -554,43 +543,21 @@ fn fit_resolved(pts: &[Point], level: f64) -> Option<(NoiseFit, [f64; 3], f64)> 
     Some((fit, sd, rrw_limit))
 }
 
-/// Weighted LS of `y = X beta` for up to three columns; returns (beta, covariance) with
-/// the covariance inflated by the reduced chi-square when above 1.
+/// Weighted LS of `y = X beta` for up to three columns (rows `(x, y, 1 / sd)`); returns
+/// (beta, covariance) with the covariance inflated by the reduced chi-square when above 1.
 fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3]; 3])> {
     if rows.len() < cols || cols == 0 {
         return None;
     }
-    // Column scaling for conditioning.
-    let mut scale = [1.0; 3];
-    for (c, s) in scale.iter_mut().enumerate().take(cols) {
-        let n2: f64 = rows.iter().map(|(x, _, w)| (x[c] * w).powi(2)).sum();
-        if n2 <= 0.0 {
-            return None;
-        }
-        *s = n2.sqrt();
-    }
-    let mut ata = [[0.0; 3]; 3];
-    let mut atb = [0.0; 3];
-    for (x, y, w) in rows {
-        for a in 0..cols {
-            let xa = x[a] * w / scale[a];
-            atb[a] += xa * y * w;
-            for b in 0..cols {
-                ata[a][b] += xa * x[b] * w / scale[b];
-            }
-        }
-    }
-    let inv = invert(&ata, cols)?;
-    let mut beta = [0.0; 3];
-    for a in 0..cols {
-        beta[a] = (0..cols).map(|b| inv[a][b] * atb[b]).sum::<f64>() / scale[a];
-    }
+    let x = nalgebra::DMatrix::from_fn(rows.len(), cols, |k, j| rows[k].0[j]);
+    let var: Vec<f64> = rows.iter().map(|r| 1.0 / (r.2 * r.2)).collect();
+    let (gain, normal_inv) = wls_gain(&x, &var)?;
+    let y = nalgebra::DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
+    let b = &gain * &y;
     let chi2: f64 = rows
         .iter()
-        .map(|(x, y, w)| {
-            let fit: f64 = (0..cols).map(|c| x[c] * beta[c]).sum();
-            ((y - fit) * w).powi(2)
-        })
+        .enumerate()
+        .map(|(k, (_, y, w))| ((y - (x.row(k) * &b)[0]) * w).powi(2))
         .sum();
     let dof = rows.len() - cols;
     let inflate = if dof > 0 {
@@ -598,41 +565,46 @@ fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3
     } else {
         1.0
     };
+    let mut beta = [0.0; 3];
     let mut cov = [[0.0; 3]; 3];
-    for a in 0..cols {
-        for b in 0..cols {
-            cov[a][b] = inv[a][b] * inflate / (scale[a] * scale[b]);
+    for i in 0..cols {
+        beta[i] = b[i];
+        for j in 0..cols {
+            cov[i][j] = normal_inv[(i, j)] * inflate;
         }
     }
     Some((beta, cov))
 }
 
-/// Inverse of the leading `n x n` block (n <= 3) by nalgebra's LU with partial pivoting;
-/// `None` if a pivot is below 1e-12 (near singular: the columns are scaled to unit norm).
-fn invert(a: &[[f64; 3]; 3], n: usize) -> Option<[[f64; 3]; 3]> {
-    let inv = invert_scaled(nalgebra::DMatrix::from_fn(n, n, |i, j| a[i][j]))?;
-    let mut out = [[0.0; 3]; 3];
-    for i in 0..n {
-        for j in 0..n {
-            out[i][j] = inv[(i, j)];
-        }
-    }
-    Some(out)
-}
-
-/// Inverse of a matrix whose columns are scaled to unit norm, by nalgebra's LU with
-/// partial pivoting; `None` if a pivot is below 1e-12 (near singular).
-fn invert_scaled(a: nalgebra::DMatrix<f64>) -> Option<nalgebra::DMatrix<f64>> {
-    let lu = a.lu();
+/// Weighted least squares of design `x` with `W = diag(1 / var)`: the gain `G = (X' W
+/// X)^-1 X' W` (the coefficients are `G y`) and `(X' W X)^-1`. The columns are scaled to
+/// unit weighted norm for the inverse (the basis values span 10 decades), which is by
+/// nalgebra's LU with partial pivoting; `None` if a pivot is below 1e-12 (near singular)
+/// or a value is not finite.
+fn wls_gain(
+    x: &nalgebra::DMatrix<f64>,
+    var: &[f64],
+) -> Option<(nalgebra::DMatrix<f64>, nalgebra::DMatrix<f64>)> {
+    let (n, cols) = x.shape();
+    let xtw = nalgebra::DMatrix::from_fn(cols, n, |j, k| x[(k, j)] / var[k]);
+    let d = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_fn(cols, |j, _| {
+        1.0 / (0..n)
+            .map(|k| x[(k, j)] * x[(k, j)] / var[k])
+            .sum::<f64>()
+            .sqrt()
+    }));
+    let lu = (&d * &xtw * x * &d).lu();
     if lu
         .u()
         .diagonal()
         .iter()
-        .any(|p| p.is_nan() || p.abs() < 1e-12)
+        .any(|p| !p.is_finite() || p.abs() < 1e-12)
     {
         return None;
     }
-    lu.try_inverse()
+    let normal_inv = &d * lu.try_inverse()? * &d;
+    let gain = &normal_inv * xtw;
+    (gain.iter().chain(normal_inv.iter()).all(|v| v.is_finite())).then_some((gain, normal_inv))
 }
 
 fn model_avar(fit: &NoiseFit, tau: f64) -> f64 {

@@ -24,11 +24,14 @@
 //!   length fed in blocks, in memory bounded by the largest tau.
 //! - [`streaming`]: [`StreamingAllan`], OADEV/OHDEV one sample at a time.
 //! - [`covariance`]: [`StreamingCovariance`], Allan covariance of every channel pair.
+//! - [`estimator_cov`]: [`EstimatorCovariance`], how the overlapping estimates at two
+//!   cluster sizes, of two channel pairs, err together (white and random-walk rate noise).
 //! - [`fit`]: weighted non-negative least-squares noise fit and IEEE 952 read-offs.
 
 pub mod confidence;
 pub mod covariance;
 pub mod deviation;
+pub mod estimator_cov;
 pub mod fit;
 mod integrate;
 mod kernels;
@@ -44,6 +47,7 @@ pub use covariance::StreamingCovariance;
 pub use deviation::{
     compute, compute_threads, edf_for, AllanConfig, Data, DevPoint, NoiseChoice, Statistic,
 };
+pub use estimator_cov::{EstimatorCovariance, Intensity};
 pub use fit::{
     dominant_alpha, fit_noise, fit_noise_model_edf, model_terms, Estimate, NoiseFit, NoiseParams,
 };

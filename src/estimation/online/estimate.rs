@@ -67,13 +67,21 @@
 //! white noise dominates both auto curves most clearly (tau = 1 s in practice), the
 //! correlation of the three white parts `AVAR - others` (auto: the models' flicker and
 //! RRW; cross: the pair fit's). rho_b is the pair fit's `b_ij / sqrt(b_ii b_jj)`. Each sigma
-//! is the larger of the pair fit's and Fisher's `(1 - rho^2) / sqrt(n)` at that point (`n`
-//! from its edf and share as in step 2), the latter with the subtracted terms' errors
+//! is the larger of the pair fit's and Fisher's at the best point: Fisher's z of a
+//! Wishart with `edf` degrees of freedom has variance `1 / (edf - 2)`, so `(1 - rho^2) /
+//! (s sqrt(edf - 2))` with `s` the term's share, and the subtracted terms' errors
 //! added in quadrature (cross: the pair fit's standard deviations; auto: each term's
 //! standard error at its own best point, outside the model its bound over `sqrt(3)`,
 //! `rho / 2` of each relative error). The single point replaced the fit
 //! ratio for rho_n because the fit's error at 2 h and more was 20 % above its sigma
-//! (coverage 0.55-0.59), the point's is not. The retune ([`super::retune`]) moves
+//! (coverage 0.55-0.59), the point's is not. rho_b's fit sigma is propagated through the
+//! three matched fits with the covariance of the Allan points across tau and between
+//! the curves ([`EstimatorCovariance`]: Isserlis' theorem for white and random-walk
+//! noise). Neighbouring overlapping points share most of their data, and with them
+//! taken as independent the fit sigma was a third of the spread at 8 h and Fisher's
+//! bound (rms z 1.22, coverage 0.58); with the correlation it is the larger one from 40
+//! min on (8 h: rms z 1.13, coverage 0.62). Flicker's share of the covariance is not in
+//! that model, which is one reason Fisher's stays as a floor. The retune ([`super::retune`]) moves
 //! a scale parameter to a measured value, lowers it to a bound that is below it, never
 //! raises it to a bound, and moves a correlation only when its sigma is small enough.
 //! How well this is calibrated, and where it is not yet: `tests/integration/online_retune.rs`,
@@ -102,7 +110,7 @@ use super::segments::SegmentedCovariance;
 use super::selective;
 use crate::estimation::allan::{
     confidence_bounds, dominant_alpha, fit_noise_model_edf, model_terms, DevPoint, Estimate,
-    NoiseFit,
+    EstimatorCovariance, Intensity, NoiseFit,
 };
 
 const TWO_LN2_OVER_PI: f64 = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
@@ -631,11 +639,10 @@ struct PairFit {
 /// Matched fits of pair (i, j): the design `[1/tau, tau/3 (, 2ln2/pi)]` with one set of
 /// weights, applied to the auto curves of i and j and to their cross curve.
 fn fit_pair(
-    pii: &[Point],
-    pjj: &[Point],
-    pij: &[Point],
+    (pii, pjj, pij): (&[Point], &[Point], &[Point]),
     fi: &NoiseFit,
     fj: &NoiseFit,
+    ec: &PooledCovariance,
 ) -> Option<PairFit> {
     // The flicker column whenever both models hold a flicker term, resolved or not: a
     // cross flicker left out of the design is split between the other two columns.
@@ -662,7 +669,8 @@ fn fit_pair(
     }
     let (bi, _) = wls(&rows(pii), cols)?;
     let (bj, _) = wls(&rows(pjj), cols)?;
-    let (bij, cov) = wls(&rows(pij), cols)?;
+    let cross_rows = rows(pij);
+    let (bij, cov) = wls(&cross_rows, cols)?;
     let ratio = |k: usize| -> (f64, f64) {
         let den = bi[k] * bj[k];
         if den.is_nan() || den <= 0.0 {
@@ -676,7 +684,8 @@ fn fit_pair(
         (rho, s * (1.0 - rho * rho) / (1.0 + rho * rho).sqrt())
     };
     let (_, sn) = ratio(0);
-    let (rb, sb) = ratio(1);
+    let (rb, _) = ratio(1);
+    let sb = rho_b_fit_sigma(pij, &cross_rows, cols, [&bi, &bj, &bij], rb, ec);
     let sd = |k: usize| {
         if k < cols {
             cov[k][k].max(0.0).sqrt()
@@ -693,6 +702,82 @@ fn fit_pair(
         den: [den(0), den(1)],
         cross: [bij[0], bij[1], if flicker { bij[2] } else { 0.0 }],
     })
+}
+
+/// The covariance of the pooled Allan estimates across tau ([`EstimatorCovariance`]) and
+/// the number of axes pooled (independent, so the covariance of their mean is `1 / axes`
+/// of one axis's).
+pub(crate) struct PooledCovariance {
+    cov: EstimatorCovariance,
+    axes: f64,
+}
+
+/// Standard deviation of `rho_b = b_ij / sqrt(b_ii b_jj)` by first-order propagation
+/// through the matched fits (`b = G y` for the three curves, one gain), with the
+/// covariance of the Allan points across tau and between the three curves
+/// ([`EstimatorCovariance`], white and random walk at the pair fit's coefficients). Taking
+/// the points as independent made this sigma a third of the spread at 8 h (module doc).
+/// Infinite when an auto RRW coefficient is not positive or the gain cannot be formed.
+fn rho_b_fit_sigma(
+    pts: &[Point],
+    rows: &[([f64; 3], f64, f64)],
+    cols: usize,
+    [bi, bj, bij]: [&[f64; 3]; 3],
+    rb: f64,
+    ec: &PooledCovariance,
+) -> f64 {
+    let (kii, kjj) = (bi[1], bj[1]);
+    if !(kii > 0.0 && kjj > 0.0 && rb.is_finite()) {
+        return f64::INFINITY;
+    }
+    let x = nalgebra::DMatrix::from_fn(rows.len(), cols, |k, j| rows[k].0[j]);
+    let var: Vec<f64> = rows.iter().map(|r| 1.0 / (r.2 * r.2)).collect();
+    let Some((gain, _)) = wls_gain(&x, &var) else {
+        return f64::INFINITY;
+    };
+    // Intensities of the channel pairs (i, i), (j, j), (i, j): white and random walk.
+    let auto = |b: &[f64; 3]| Intensity {
+        n: b[0].max(0.0),
+        q: b[1].max(0.0),
+    };
+    let (ii, jj) = (auto(bi), auto(bj));
+    let cross = Intensity {
+        n: bij[0].clamp(-(ii.n * jj.n).sqrt(), (ii.n * jj.n).sqrt()),
+        q: bij[1].clamp(-(ii.q * jj.q).sqrt(), (ii.q * jj.q).sqrt()),
+    };
+    // Channel 0 = i, 1 = j; curves ii, jj, ij and the gradient of rho_b in their RRW
+    // coefficient.
+    let pair = |a: usize, b: usize| match (a, b) {
+        (0, 0) => ii,
+        (1, 1) => jj,
+        _ => cross,
+    };
+    let curves = [(0, 0), (1, 1), (0, 1)];
+    let grad = [
+        -rb / (2.0 * kii),
+        -rb / (2.0 * kjj),
+        1.0 / (kii * kjj).sqrt(),
+    ];
+    let mut v = 0.0;
+    for (x, &(a, b)) in curves.iter().enumerate() {
+        for (y, &(c, d)) in curves.iter().enumerate() {
+            let quad = [pair(a, c), pair(b, d), pair(a, d), pair(b, c)];
+            for (k, pk) in pts.iter().enumerate() {
+                for (l, pl) in pts.iter().enumerate() {
+                    let Some(c) = ec.cov.cov(pk.m, pl.m, quad) else {
+                        return f64::INFINITY;
+                    };
+                    v += grad[x] * grad[y] * gain[(1, k)] * gain[(1, l)] * c;
+                }
+            }
+        }
+    }
+    let s = (v / ec.axes).max(0.0).sqrt();
+    if s.is_finite() {
+        s
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// The points where term `t` (0 N, 2 K) has at least `MIN_SHARE` of both auto models,
@@ -741,7 +826,13 @@ fn pair_sigma(
         .filter(|&(k, _, _)| at.is_none_or(|a| a == k))
         .map(|(k, s, edf)| {
             let tau = pts[k].tau;
-            let fisher = (1.0 - rho * rho) * (2.0 / edf).sqrt() / s / std::f64::consts::SQRT_2;
+            // Fisher's z of a Wishart with `edf` degrees of freedom (`edf + 1` samples,
+            // mean removed): Var z = 1 / (edf - 2), mapped back by its slope.
+            let fisher = if edf > 2.0 {
+                (1.0 - rho * rho) / (edf - 2.0).sqrt() / s
+            } else {
+                f64::INFINITY
+            };
             let x = [1.0 / tau, tau / 3.0, TWO_LN2_OVER_PI];
             let sub: f64 = (0..3)
                 .filter(|&c| c != col)
@@ -838,6 +929,11 @@ pub(crate) fn estimate(
         });
         pooled_pts.push(pts);
     }
+    let ms: Vec<usize> = idxs.iter().map(|&i| accs[0].cluster_sizes()[i]).collect();
+    let pooled_cov = PooledCovariance {
+        cov: EstimatorCovariance::new(&ms, &accs[0].run_lengths(), 1.0),
+        axes: accs.len() as f64,
+    };
     let mut rho_n = vec![0.0; n * n];
     let mut rho_b = vec![0.0; n * n];
     let mut rho_n_sigma = vec![f64::INFINITY; n * n];
@@ -848,7 +944,8 @@ pub(crate) fn estimate(
         for j in i + 1..n {
             let (fi, fj) = (&gyros[i].fit, &gyros[j].fit);
             let pts = curve(&all, &idxs, i, j);
-            let Some(pair) = fit_pair(&pooled_pts[i], &pooled_pts[j], &pts, fi, fj) else {
+            let curves = (&pooled_pts[i][..], &pooled_pts[j][..], &pts[..]);
+            let Some(pair) = fit_pair(curves, fi, fj, &pooled_cov) else {
                 continue;
             };
             let measured = |t: usize| {

@@ -36,6 +36,9 @@ pub struct SegmentedCovariance {
     done_sums: Vec<Vec<f64>>,
     done_terms: Vec<usize>,
     done_edf: Vec<[f64; 3]>,
+    /// Sample count of each completed run (the covariance of the estimates across tau,
+    /// [`crate::estimation::allan::EstimatorCovariance`], needs the runs, not their sum).
+    done_lengths: Vec<usize>,
     runs: usize,
     samples: usize,
 }
@@ -73,6 +76,7 @@ impl SegmentedCovariance {
             done_sums: vec![vec![0.0; tri]; n_tau],
             done_terms: vec![0; n_tau],
             done_edf: vec![[0.0; 3]; n_tau],
+            done_lengths: Vec::new(),
             runs: 0,
             samples: 0,
         })
@@ -91,6 +95,16 @@ impl SegmentedCovariance {
     /// Runs so far (the open one counted once it holds a sample).
     pub fn runs(&self) -> usize {
         self.runs + usize::from(self.current.samples() > 0)
+    }
+
+    /// Sample count of every run, the open one last (when it holds a sample).
+    pub fn run_lengths(&self) -> Vec<usize> {
+        let open = self.current.samples();
+        let mut v = self.done_lengths.clone();
+        if open > 0 {
+            v.push(open);
+        }
+        v
     }
 
     /// Append one sample per channel to the open run (rejected input changes nothing).
@@ -127,6 +141,7 @@ impl SegmentedCovariance {
             }
         }
         self.runs += 1;
+        self.done_lengths.push(n);
         self.current.clone_from(&self.template);
     }
 
@@ -214,6 +229,7 @@ mod tests {
         }
         assert_eq!(s.runs(), 2);
         assert_eq!(s.samples(), 70);
+        assert_eq!(s.run_lengths(), [40, 30]);
         for (idx, &m) in [1usize, 2, 4, 8].iter().enumerate() {
             let (sa, ta) = oavar_sum(&a, m);
             let (sb, tb) = oavar_sum(&b, m);

@@ -1255,7 +1255,7 @@ fn real_static_logs_resolve_arw_and_only_bound_rrw() {
         assert!((0.21..=0.504).contains(&arw), "unit {unit}: ARW {arw}");
         rrw_measured += usize::from(matches!(t.rrw, Estimate::Estimate { .. }));
     }
-    // One unit (x_stat_6) shows a +1/2 slope from 10 s on, 0 +- 333 deg/h/sqrt(h): a
+    // One unit (x_stat_6) shows a +1/2 slope from 10 s on, 367 +- 225 deg/h/sqrt(h): a
     // drift of that unit in that log, which 120 s cannot tell from a ramp; the rest bound.
     assert!(
         rrw_measured <= 1,

@@ -5,9 +5,10 @@
 //! A fit over an Allan curve with 10 points per decade takes neighbouring points as
 //! independent, but the overlapping estimates at `m` and `1.26 m` share most of their
 //! data. For rate random walk at 8 h of 1 Hz data the ratio `b_ij / sqrt(b_ii b_jj)` of
-//! matched fits errs three times as much as the independent-point covariance says (a
-//! numpy replica of the online estimator's pair fit, 200 seeds: spread 0.062 against
-//! 0.022; this covariance predicts 0.065).
+//! matched fits errs three times as much as the independent-point covariance says
+//! (`bench/rho_b_replica.py`, a numpy replica of the online estimator's pair fit on its
+//! default grid up to 1000 s, 200 seeds: spread 0.065 against 0.022; this covariance
+//! predicts 0.060, the rest being flicker's, which it leaves out).
 //!
 //! Model. Rate samples `y` at period `tau0` are white (variance `n / tau0` per sample,
 //! `AVAR = n / tau`) plus a random walk (increment variance `q tau0` per step, `AVAR ~ q
@@ -46,8 +47,9 @@
 //! quantization. Where they carry part of the curve the covariance here is too small by
 //! about their share, and a caller keeps a floor (`estimate.rs` keeps Fisher's).
 //!
-//! Cost: per pair of cluster sizes `O((m_k + m_l) runs)`; 8 h of 1 Hz data on the 10 per
-//! decade grid (sizes up to 7200, one run) is about 10^6 steps, once per estimate.
+//! Cost: per pair of cluster sizes `O(m_k + m_l)` steps times the distinct run lengths
+//! long enough for both; the online estimator's default grid (10 per decade up to 1000
+//! s) is about 3 x 10^5 steps per distinct run length, once per estimate.
 
 /// The channel-free sums of one pair of cluster sizes: white x white, white x random walk,
 /// random walk x random walk, already divided by `4 m_k^2 m_l^2 T_k T_l` and scaled by
@@ -57,6 +59,17 @@ pub struct Sums {
     pub ww: f64,
     pub wr: f64,
     pub rr: f64,
+}
+
+impl Sums {
+    /// The covariance of two channel pairs (a, b) and (c, d) from the intensities of the
+    /// pairs (a, c), (b, d), (a, d), (b, c) (Isserlis: `c_ac c_bd + c_ad c_bc`).
+    pub fn combine(&self, [ac, bd, ad, bc]: [Intensity; 4]) -> f64 {
+        let ww = ac.n * bd.n + ad.n * bc.n;
+        let wr = ac.n * bd.q + ac.q * bd.n + ad.n * bc.q + ad.q * bc.n;
+        let rr = ac.q * bd.q + ad.q * bc.q;
+        self.ww * ww + self.wr * wr + self.rr * rr
+    }
 }
 
 /// Intensities of one channel pair: white `n` (AVAR `n / tau`) and random walk `q` (AVAR
@@ -80,15 +93,20 @@ fn overlap(p: i64, a: i64, q: i64, b: i64, delta: i64) -> i64 {
     ((p + a).min(q - delta + b) - p.max(q - delta)).max(0)
 }
 
-fn pair_sums(mk: usize, ml: usize, runs: &[usize], tau0: f64) -> Sums {
-    let terms = |m: usize| -> Vec<i64> {
-        runs.iter()
-            .map(|&len| (len + 1).saturating_sub(2 * m) as i64)
-            .collect()
-    };
-    let (tk, tl) = (terms(mk), terms(ml));
-    let (total_k, total_l): (i64, i64) = (tk.iter().sum(), tl.iter().sum());
-    if total_k == 0 || total_l == 0 {
+/// `runs`: (length, how many runs of it).
+fn pair_sums(mk: usize, ml: usize, runs: &[(usize, usize)], tau0: f64) -> Sums {
+    let terms = |len: usize, m: usize| (len + 1).saturating_sub(2 * m) as i64;
+    let (total_k, total_l): (i64, i64) = runs.iter().fold((0, 0), |(a, b), &(len, c)| {
+        (a + terms(len, mk) * c as i64, b + terms(len, ml) * c as i64)
+    });
+    // Term counts of the runs long enough for both sizes (the others add no pair), and
+    // how many runs have them.
+    let both: Vec<(i64, i64, i64)> = runs
+        .iter()
+        .map(|&(len, c)| (terms(len, mk), terms(len, ml), c as i64))
+        .filter(|&(a, b, _)| a > 0 && b > 0)
+        .collect();
+    if total_k == 0 || total_l == 0 || both.is_empty() {
         return Sums::default();
     }
     let (k, l) = (mk as i64, ml as i64);
@@ -102,10 +120,9 @@ fn pair_sums(mk: usize, ml: usize, runs: &[usize], tau0: f64) -> Sums {
     let (mut ww, mut wr, mut rr) = (0.0f64, 0.0f64, 0.0f64);
     for d in lo..=hi {
         let wd = w(d);
-        let count: i64 = tk
+        let count: i64 = both
             .iter()
-            .zip(&tl)
-            .map(|(&a, &b)| (a.min(b + d) - d.max(0)).max(0))
+            .map(|&(a, b, c)| (a.min(b + d) - d.max(0)).max(0) * c)
             .sum();
         if count > 0 {
             let (c, wf, rf) = (count as f64, wd as f64, r as f64);
@@ -117,7 +134,8 @@ fn pair_sums(mk: usize, ml: usize, runs: &[usize], tau0: f64) -> Sums {
         let next = 2 * r - r_prev - wd as i128;
         (r_prev, r) = (r, next);
     }
-    let norm = 4.0 * (mk * mk) as f64 * (ml * ml) as f64 * total_k as f64 * total_l as f64;
+    let (fk, fl) = (mk as f64, ml as f64);
+    let norm = 4.0 * fk * fk * fl * fl * total_k as f64 * total_l as f64;
     Sums {
         ww: ww / norm / (tau0 * tau0),
         wr: wr / norm,
@@ -129,6 +147,15 @@ impl EstimatorCovariance {
     /// Sums for cluster sizes `ms` (any order, no repeats needed) over runs of `runs`
     /// samples each, at sample period `tau0` s. A run too short for a size adds no terms.
     pub fn new(ms: &[usize], runs: &[usize], tau0: f64) -> Self {
+        let mut lengths = runs.to_vec();
+        lengths.sort_unstable();
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for len in lengths {
+            match runs.last_mut() {
+                Some((l, c)) if *l == len => *c += 1,
+                _ => runs.push((len, 1)),
+            }
+        }
         let l = ms.len();
         let mut sums = vec![Sums::default(); l * l];
         for a in 0..l {
@@ -136,7 +163,7 @@ impl EstimatorCovariance {
                 let s = if ms[a] == 0 || ms[b] == 0 {
                     Sums::default()
                 } else {
-                    pair_sums(ms[a], ms[b], runs, tau0)
+                    pair_sums(ms[a], ms[b], &runs, tau0)
                 };
                 sums[a * l + b] = s;
                 sums[b * l + a] = s;
@@ -157,12 +184,31 @@ impl EstimatorCovariance {
 
     /// `Cov(A_ab(mk), A_cd(ml))` from the intensities of the channel pairs (a, c), (b, d),
     /// (a, d), (b, c).
-    pub fn cov(&self, mk: usize, ml: usize, [ac, bd, ad, bc]: [Intensity; 4]) -> Option<f64> {
-        let s = self.sums(mk, ml)?;
-        let ww = ac.n * bd.n + ad.n * bc.n;
-        let wr = ac.n * bd.q + ac.q * bd.n + ad.n * bc.q + ad.q * bc.n;
-        let rr = ac.q * bd.q + ad.q * bc.q;
-        Some(s.ww * ww + s.wr * wr + s.rr * rr)
+    pub fn cov(&self, mk: usize, ml: usize, quad: [Intensity; 4]) -> Option<f64> {
+        Some(self.sums(mk, ml)?.combine(quad))
+    }
+
+    /// `sum_kl u_k v_l S(m_k, m_l)` over cluster sizes `ms` (each given to [`Self::new`]):
+    /// the sums of two linear combinations of points, e.g. a fit's gain row, for
+    /// [`Sums::combine`]. `None` for a size not given to `new`.
+    pub fn quadratic(&self, ms: &[usize], u: &[f64], v: &[f64]) -> Option<Sums> {
+        let idx: Option<Vec<usize>> = ms
+            .iter()
+            .map(|m| self.ms.iter().position(|x| x == m))
+            .collect();
+        let idx = idx?;
+        let l = self.ms.len();
+        let mut out = Sums::default();
+        for (a, &ia) in idx.iter().enumerate() {
+            for (b, &ib) in idx.iter().enumerate() {
+                let s = self.sums[ia * l + ib];
+                let w = u[a] * v[b];
+                out.ww += w * s.ww;
+                out.wr += w * s.wr;
+                out.rr += w * s.rr;
+            }
+        }
+        Some(out)
     }
 }
 
@@ -223,7 +269,7 @@ mod tests {
             Intensity { n: 0.2, q: -0.01 },
             Intensity { n: -0.1, q: 0.004 },
         ];
-        let runs = [23usize, 40, 9];
+        let runs = [23usize, 40, 9, 23, 2];
         let ms = [1usize, 2, 3, 5, 8];
         let ec = EstimatorCovariance::new(&ms, &runs, 1.0);
         for &mk in &ms {
@@ -237,6 +283,16 @@ mod tests {
             }
         }
         assert_eq!(ec.sums(4, 1), None);
+        // A quadratic form over the points is the sum of its covariances.
+        let (u, v) = ([0.3, -1.0, 2.0], [1.5, 0.25, -0.5]);
+        let sub = [2usize, 5, 8];
+        let want: f64 = (0..3)
+            .flat_map(|a| (0..3).map(move |b| (a, b)))
+            .map(|(a, b)| u[a] * v[b] * ec.cov(sub[a], sub[b], x).unwrap())
+            .sum();
+        let got = ec.quadratic(&sub, &u, &v).unwrap().combine(x);
+        assert!((got - want).abs() <= 1e-12 * want.abs(), "{got} vs {want}");
+        assert_eq!(ec.quadratic(&[2, 4], &u, &v), None);
     }
 
     /// One noise alone on one long run: the variance is the overlapping estimator's of

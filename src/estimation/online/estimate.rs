@@ -717,7 +717,10 @@ pub(crate) struct PooledCovariance {
 /// covariance of the Allan points across tau and between the three curves
 /// ([`EstimatorCovariance`], white and random walk at the pair fit's coefficients). Taking
 /// the points as independent made this sigma a third of the spread at 8 h (module doc).
-/// Infinite when an auto RRW coefficient is not positive or the gain cannot be formed.
+/// The pooled coefficients stand for every axis (the model's axes are alike), and unlike
+/// the independent-point sigma it has no reduced chi-square inflation: a misfit is left
+/// to Fisher's floor. Infinite when an auto RRW coefficient is not positive or the gain
+/// cannot be formed.
 fn rho_b_fit_sigma(
     pts: &[Point],
     rows: &[([f64; 3], f64, f64)],
@@ -758,18 +761,17 @@ fn rho_b_fit_sigma(
         -rb / (2.0 * kjj),
         1.0 / (kii * kjj).sqrt(),
     ];
+    // One gain for the three curves: the channel-free sums of its RRW row once.
+    let g: Vec<f64> = (0..pts.len()).map(|k| gain[(1, k)]).collect();
+    let ms: Vec<usize> = pts.iter().map(|p| p.m).collect();
+    let Some(sums) = ec.cov.quadratic(&ms, &g, &g) else {
+        return f64::INFINITY;
+    };
     let mut v = 0.0;
     for (x, &(a, b)) in curves.iter().enumerate() {
         for (y, &(c, d)) in curves.iter().enumerate() {
             let quad = [pair(a, c), pair(b, d), pair(a, d), pair(b, c)];
-            for (k, pk) in pts.iter().enumerate() {
-                for (l, pl) in pts.iter().enumerate() {
-                    let Some(c) = ec.cov.cov(pk.m, pl.m, quad) else {
-                        return f64::INFINITY;
-                    };
-                    v += grad[x] * grad[y] * gain[(1, k)] * gain[(1, l)] * c;
-                }
-            }
+            v += grad[x] * grad[y] * sums.combine(quad);
         }
     }
     let s = (v / ec.axes).max(0.0).sqrt();

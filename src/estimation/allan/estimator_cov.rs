@@ -8,7 +8,7 @@
 //! matched fits errs three times as much as the independent-point covariance says
 //! (`bench/rho_b_replica.py`, a numpy replica of the online estimator's pair fit on its
 //! default grid up to 1000 s, 200 seeds: spread 0.065 against 0.022; this covariance
-//! predicts 0.060, the rest being flicker's, which it leaves out).
+//! predicts 0.060 without its flicker part and 0.064 with it).
 //!
 //! Model. Rate samples `y` at period `tau0` are white (variance `n / tau0` per sample,
 //! `AVAR = n / tau`) plus a random walk (increment variance `q tau0` per step, `AVAR ~ q
@@ -43,41 +43,101 @@
 //! variance: the KLT approach" (IEEE UFFC 2016) shows the same strong correlation of
 //! neighbouring overlapping estimates.
 //!
-//! Not modelled: flicker (its second differences have no finite kernel of this kind) and
-//! quantization. Where they carry part of the curve the covariance here is too small by
-//! about their share, and a caller keeps a floor (`estimate.rs` keeps Fisher's).
+//! Flicker (intensity `g`, AVAR `2 ln2 / pi g`) has no finite kernel of this kind. It is
+//! taken as the bank of first-order Gauss-Markov processes of [`flicker_bank`] (the
+//! covariance of consecutive means `c0` at lag 0, `b phi^(|k| - 1)` beyond), so
+//! `c_xy` gains `g_xy F` with `F = W * c` (a convolution), computed by a forward and a
+//! backward recursion per process inside `W`'s support and in closed form beyond it,
+//! where each process's part decays geometrically and the term counts are linear
+//! ([`geometric`]). Quantization is not modelled.
 //!
-//! Cost: per pair of cluster sizes `O(m_k + m_l)` steps times the distinct run lengths
-//! long enough for both; the online estimator's default grid (10 per decade up to 1000
-//! s) is about 3 x 10^5 steps per distinct run length, once per estimate.
+//! Cost: per pair of cluster sizes `O((m_k + m_l) P + P^2)` for the `P` processes of the
+//! bank (35 for 8 h runs) times the distinct run lengths long enough for both; for the
+//! online estimator's default grid (10 per decade up to 1000 s, 28 sizes) about 30 ms
+//! per estimate (`online_retune::per_second_cost_for_16_gyros`: 309 -> 358-391 ms for 16
+//! gyros, all pairs, against 290 ms without this covariance; the flicker part is most
+//! of the difference), on the identification thread.
 
 /// The channel-free sums of one pair of cluster sizes: white x white, white x random walk,
-/// random walk x random walk, already divided by `4 m_k^2 m_l^2 T_k T_l` and scaled by
-/// `tau0` (`1 / tau0^2`, `1`, `tau0^2`), so that `Cov = ww (n n) + wr (n q) + rr (q q)`.
+/// random walk x random walk, and the same with flicker, already divided by `4 m_k^2
+/// m_l^2 T_k T_l` and scaled by `tau0` (`1 / tau0^2`, `1`, `tau0^2`; `1 / tau0`, `tau0`,
+/// `1`), so that `Cov = ww (n n) + wr (n q) + rr (q q) + wf (n g) + rf (q g) + ff (g g)`
+/// per Isserlis pairing ([`Sums::combine`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Sums {
     pub ww: f64,
     pub wr: f64,
     pub rr: f64,
+    /// White x flicker, random walk x flicker, flicker x flicker.
+    pub wf: f64,
+    pub rf: f64,
+    pub ff: f64,
 }
 
 impl Sums {
     /// The covariance of two channel pairs (a, b) and (c, d) from the intensities of the
     /// pairs (a, c), (b, d), (a, d), (b, c) (Isserlis: `c_ac c_bd + c_ad c_bc`).
     pub fn combine(&self, [ac, bd, ad, bc]: [Intensity; 4]) -> f64 {
-        let ww = ac.n * bd.n + ad.n * bc.n;
-        let wr = ac.n * bd.q + ac.q * bd.n + ad.n * bc.q + ad.q * bc.n;
-        let rr = ac.q * bd.q + ad.q * bc.q;
-        self.ww * ww + self.wr * wr + self.rr * rr
+        let prod = |x: Intensity, y: Intensity| {
+            self.ww * x.n * y.n
+                + self.wr * (x.n * y.q + x.q * y.n)
+                + self.rr * x.q * y.q
+                + self.wf * (x.n * y.g + x.g * y.n)
+                + self.rf * (x.q * y.g + x.g * y.q)
+                + self.ff * x.g * y.g
+        };
+        prod(ac, bd) + prod(ad, bc)
+    }
+
+    fn add_scaled(&mut self, w: f64, s: &Sums) {
+        self.ww += w * s.ww;
+        self.wr += w * s.wr;
+        self.rr += w * s.rr;
+        self.wf += w * s.wf;
+        self.rf += w * s.rf;
+        self.ff += w * s.ff;
     }
 }
 
-/// Intensities of one channel pair: white `n` (AVAR `n / tau`) and random walk `q` (AVAR
-/// `q tau / 3`), rate units squared times s and per s.
+/// Intensities of one channel pair: white `n` (AVAR `n / tau`), random walk `q` (AVAR
+/// `q tau / 3`) and flicker `g` (AVAR `2 ln2 / pi g`, so `g = B^2`), rate units squared
+/// times s, per s, and as is.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Intensity {
     pub n: f64,
     pub q: f64,
+    pub g: f64,
+}
+
+/// Processes per decade of the flicker bank.
+const FLICKER_PER_DECADE: f64 = 4.0;
+
+/// The flicker model: first-order Gauss-Markov processes with correlation times spaced
+/// evenly in log, four per decade from `tau0 / 100` to `100` times the longest run, each of
+/// variance `g D / pi` (`D` = ln 10 / 4, the log spacing). A superposition of relaxation
+/// processes with log-uniform time constants has a 1/f spectrum between its extremes (A.
+/// van der Ziel, Physica 16, 1950), and this bank's AVAR is within 1.1 % of `2 ln2 / pi
+/// g` from `tau0` to a thousandth of the longest time constant (the test below; the Monte
+/// Carlo of `tests/integration/online_retune.rs` draws its flicker from the same bank).
+/// Returns, per process and per unit `g`, the covariance of `tau0` means: `c0` at lag 0
+/// and `b phi^(|k| - 1)` at lag `k != 0`, as `(phi, b, c0)`.
+pub fn flicker_bank(longest_run: usize, tau0: f64) -> Vec<(f64, f64, f64)> {
+    let d = std::f64::consts::LN_10 / FLICKER_PER_DECADE;
+    let (lo, hi) = (tau0 / 100.0, 100.0 * tau0 * longest_run.max(1) as f64);
+    let count = ((hi / lo).log10() * FLICKER_PER_DECADE).ceil() as usize + 1;
+    (0..count)
+        .map(|j| {
+            let tc = lo * 10f64.powf(j as f64 / FLICKER_PER_DECADE);
+            let var = d / std::f64::consts::PI;
+            let x = tau0 / tc;
+            let phi = (-x).exp();
+            // Means over tau0 of a process of variance var and correlation time tc: the
+            // variance and the lag-1 covariance.
+            let c0 = 2.0 * var * (x - 1.0 + phi) / (x * x);
+            let b = var * (1.0 - phi).powi(2) / (x * x);
+            (phi, b, c0)
+        })
+        .collect()
 }
 
 /// [`Sums`] for every pair of a set of cluster sizes and run lengths (module doc).
@@ -93,8 +153,14 @@ fn overlap(p: i64, a: i64, q: i64, b: i64, delta: i64) -> i64 {
     ((p + a).min(q - delta + b) - p.max(q - delta)).max(0)
 }
 
-/// `runs`: (length, how many runs of it).
-fn pair_sums(mk: usize, ml: usize, runs: &[(usize, usize)], tau0: f64) -> Sums {
+/// `runs`: (length, how many runs of it); `bank`: [`flicker_bank`].
+fn pair_sums(
+    mk: usize,
+    ml: usize,
+    runs: &[(usize, usize)],
+    tau0: f64,
+    bank: &[(f64, f64, f64)],
+) -> Sums {
     let terms = |len: usize, m: usize| (len + 1).saturating_sub(2 * m) as i64;
     let (total_k, total_l): (i64, i64) = runs.iter().fold((0, 0), |(a, b), &(len, c)| {
         (a + terms(len, mk) * c as i64, b + terms(len, ml) * c as i64)
@@ -116,31 +182,157 @@ fn pair_sums(mk: usize, ml: usize, runs: &[(usize, usize)], tau0: f64) -> Sums {
     };
     // W is zero outside [lo, hi]; R too (g_k is zero at 0 and from 2 m_k on).
     let (lo, hi) = (1 - 2 * k, 2 * l - 1);
-    let (mut r_prev, mut r) = (0i128, 0i128); // R(lo - 1), R(lo)
-    let (mut ww, mut wr, mut rr) = (0.0f64, 0.0f64, 0.0f64);
-    for d in lo..=hi {
-        let wd = w(d);
-        let count: i64 = both
-            .iter()
+    let count = |d: i64| -> f64 {
+        both.iter()
             .map(|&(a, b, c)| (a.min(b + d) - d.max(0)).max(0) * c)
-            .sum();
-        if count > 0 {
-            let (c, wf, rf) = (count as f64, wd as f64, r as f64);
-            ww += c * wf * wf;
-            wr += c * wf * rf;
-            rr += c * rf * rf;
+            .sum::<i64>() as f64
+    };
+    let span = (hi - lo + 1) as usize;
+    let wv: Vec<f64> = (lo..=hi).map(|d| w(d) as f64).collect();
+    // Flicker: F(delta) = sum_p [c0_p W(delta) + b_p sum_{j != delta} W(j)
+    // phi_p^(|delta - j| - 1)], the sums over j < delta and j > delta by a forward and a
+    // backward recursion; beyond [lo, hi] each process's part decays as phi_p per step.
+    let mut fl = vec![0.0f64; span];
+    let mut tails: Vec<(f64, f64, f64)> = Vec::new(); // (phi, at hi + 1, at lo - 1)
+    let mut fwd = vec![0.0f64; span];
+    for &(phi, b, c0) in bank {
+        // fwd[i] = sum_{j < i} W(j) phi^(i - 1 - j)
+        let mut acc = 0.0;
+        for (f, &wd) in fwd.iter_mut().zip(&wv) {
+            *f = acc;
+            acc = wd + phi * acc;
+        }
+        let right = acc; // at hi + 1
+        let mut back = 0.0; // sum_{j > i} W(j) phi^(j - i - 1)
+        for i in (0..span).rev() {
+            fl[i] += c0 * wv[i] + b * (fwd[i] + back);
+            back = wv[i] + phi * back;
+        }
+        tails.push((phi, b * right, b * back));
+    }
+    let (mut r_prev, mut r) = (0i128, 0i128); // R(lo - 1), R(lo)
+    let mut s = Sums::default();
+    for (i, d) in (lo..=hi).enumerate() {
+        let wd = wv[i];
+        let c = count(d);
+        if c > 0.0 {
+            let (rf, ff) = (r as f64, fl[i]);
+            s.ww += c * wd * wd;
+            s.wr += c * wd * rf;
+            s.rr += c * rf * rf;
+            s.wf += c * wd * ff;
+            s.rf += c * rf * ff;
+            s.ff += c * ff * ff;
         }
         // R(d + 1) = 2 R(d) - R(d - 1) - W(d).
-        let next = 2 * r - r_prev - wd as i128;
+        let next = 2 * r - r_prev - w(d) as i128;
         (r_prev, r) = (r, next);
     }
+    // Flicker beyond [lo, hi] (only ff: W and R are zero there): there it is `sum_p v_p
+    // phi_p^j` at `j` steps past the edge, and the term counts are linear in `j` in at
+    // most two pieces per run length, so `sum_j n(j) F(j)^2` is a sum over process pairs
+    // of geometric sums in closed form ([`geometric`]).
+    for right in [true, false] {
+        let edge: Vec<(f64, f64)> = tails
+            .iter()
+            .map(|&(phi, r_edge, l_edge)| (phi, if right { r_edge } else { l_edge }))
+            .filter(|&(_, v)| v != 0.0)
+            .collect();
+        // Pieces (A + B j over j1..=j2) of n(delta) with delta = hi + 1 + j or lo - 1 - j.
+        let mut pieces: Vec<(f64, f64, i64, i64)> = Vec::new();
+        for &(a, b, c) in &both {
+            let c = c as f64;
+            if right {
+                // delta >= 0: n = min(a - delta, b), zero from a on.
+                let d0 = hi + 1;
+                let flat_end = (a - b).min(a - 1);
+                if flat_end >= d0 {
+                    pieces.push((c * b as f64, 0.0, 0, flat_end - d0));
+                }
+                let (s0, s1) = ((a - b + 1).max(d0), a - 1);
+                if s1 >= s0 {
+                    // a - delta = a - d0 - j
+                    pieces.push((c * (a - d0) as f64, -c, s0 - d0, s1 - d0));
+                }
+            } else {
+                // delta <= 0: n = min(a, b + delta), zero at -b and below.
+                let d0 = lo - 1;
+                let flat_start = (a - b).max(1 - b);
+                if d0 >= flat_start {
+                    pieces.push((c * a as f64, 0.0, 0, d0 - flat_start));
+                }
+                let (s0, s1) = (1 - b, (a - b - 1).min(d0));
+                if s1 >= s0 {
+                    // b + delta = b + d0 - j
+                    pieces.push((c * (b + d0) as f64, -c, d0 - s1, d0 - s0));
+                }
+            }
+        }
+        for &(pp, vp) in &edge {
+            for &(pq, vq) in &edge {
+                let r = pp * pq;
+                let t: f64 = pieces
+                    .iter()
+                    .map(|&(a0, a1, j1, j2)| {
+                        let (g0, g1) = geometric(r, j1, j2);
+                        a0 * g0 + a1 * g1
+                    })
+                    .sum();
+                s.ff += vp * vq * t;
+            }
+        }
+    }
+    let (ww, wr, rr) = (s.ww, s.wr, s.rr);
     let (fk, fl) = (mk as f64, ml as f64);
     let norm = 4.0 * fk * fk * fl * fl * total_k as f64 * total_l as f64;
     Sums {
         ww: ww / norm / (tau0 * tau0),
         wr: wr / norm,
         rr: rr / norm * tau0 * tau0,
+        wf: s.wf / norm / tau0,
+        rf: s.rf / norm * tau0,
+        ff: s.ff / norm,
     }
+}
+
+/// `(sum r^j, sum j r^j)` over `j1..=j2` (`0 <= r < 1`, `0 <= j1`): term by term for
+/// short ranges, else in closed form, with `expm1` where `r` is near 1 and a Taylor series
+/// in `n ln r` where even that would cancel.
+fn geometric(r: f64, j1: i64, j2: i64) -> (f64, f64) {
+    if j2 < j1 || r <= 0.0 {
+        return if r <= 0.0 && j1 == 0 && j2 >= 0 {
+            (1.0, 0.0)
+        } else {
+            (0.0, 0.0)
+        };
+    }
+    let n = (j2 - j1 + 1) as f64;
+    let base = r.powi(j1.min(i32::MAX as i64) as i32);
+    if j2 - j1 < 256 {
+        let (mut g0, mut g1, mut p) = (0.0, 0.0, base);
+        for j in j1..=j2 {
+            g0 += p;
+            g1 += j as f64 * p;
+            p *= r;
+        }
+        return (g0, g1);
+    }
+    // sum_{i < n} r^i and sum_{i < n} i r^i, then shifted by j1.
+    let l = r.ln(); // < 0
+    let one_minus_rn = -(n * l).exp_m1();
+    let one_minus_r = -l.exp_m1();
+    let s0 = one_minus_rn / one_minus_r;
+    let s1 = if -l * n > 1e-3 {
+        // r (1 - n r^(n-1) + (n-1) r^n) / (1-r)^2 = (r / (1 - r)) (s0 - n r^(n-1))
+        r / one_minus_r * (s0 - n * ((n - 1.0) * l).exp())
+    } else {
+        // sum i e^(l i) = A1 + l A2 + l^2 A3 / 2 (relative error below (n l)^3).
+        let a1 = n * (n - 1.0) / 2.0;
+        let a2 = (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
+        let a3 = a1 * a1;
+        a1 + l * a2 + l * l * a3 / 2.0
+    };
+    (base * s0, base * (j1 as f64 * s0 + s1))
 }
 
 impl EstimatorCovariance {
@@ -156,6 +348,7 @@ impl EstimatorCovariance {
                 _ => runs.push((len, 1)),
             }
         }
+        let bank = flicker_bank(runs.last().map_or(0, |r| r.0), tau0);
         let l = ms.len();
         let mut sums = vec![Sums::default(); l * l];
         for a in 0..l {
@@ -163,7 +356,7 @@ impl EstimatorCovariance {
                 let s = if ms[a] == 0 || ms[b] == 0 {
                     Sums::default()
                 } else {
-                    pair_sums(ms[a], ms[b], &runs, tau0)
+                    pair_sums(ms[a], ms[b], &runs, tau0, &bank)
                 };
                 sums[a * l + b] = s;
                 sums[b * l + a] = s;
@@ -201,11 +394,7 @@ impl EstimatorCovariance {
         let mut out = Sums::default();
         for (a, &ia) in idx.iter().enumerate() {
             for (b, &ib) in idx.iter().enumerate() {
-                let s = self.sums[ia * l + ib];
-                let w = u[a] * v[b];
-                out.ww += w * s.ww;
-                out.wr += w * s.wr;
-                out.rr += w * s.rr;
+                out.add_scaled(u[a] * v[b], &self.sums[ia * l + ib]);
             }
         }
         Some(out)
@@ -216,10 +405,25 @@ impl EstimatorCovariance {
 mod tests {
     use super::*;
 
+    /// The bank's covariance of means at lag `k`, per unit g.
+    fn bank_cov(bank: &[(f64, f64, f64)], k: usize) -> f64 {
+        bank.iter()
+            .map(|&(phi, b, c0)| {
+                if k == 0 {
+                    c0
+                } else {
+                    b * phi.powi(k as i32 - 1)
+                }
+            })
+            .sum()
+    }
+
     /// Brute force: the explicit covariance of the second differences of every run, from
-    /// the samples' covariance (white: identity; random walk: `min(t, s) + 1`), and
-    /// Isserlis over every pair of terms.
+    /// the samples' covariance (white: identity; random walk: `min(t, s) + 1`; flicker:
+    /// the bank's covariance at every lag), and Isserlis over every pair of terms.
     fn brute(mk: usize, ml: usize, runs: &[usize], x: [Intensity; 4]) -> f64 {
+        let bank = flicker_bank(runs.iter().copied().max().unwrap_or(0), 1.0);
+        let flick = |k: usize| bank_cov(&bank, k);
         let mut num = 0.0;
         let (mut tk, mut tl) = (0usize, 0usize);
         for &len in runs {
@@ -232,7 +436,7 @@ mod tests {
             };
             let cy = |i: usize, j: usize, c: Intensity| {
                 let white = if i == j { c.n } else { 0.0 };
-                white + c.q * (i.min(j) + 1) as f64
+                white + c.q * (i.min(j) + 1) as f64 + c.g * flick(i.abs_diff(j))
             };
             let cd = |hk: &[f64], hl: &[f64], c: Intensity| {
                 let mut s = 0.0;
@@ -264,10 +468,26 @@ mod tests {
     #[test]
     fn matches_the_brute_force_isserlis_sum() {
         let x = [
-            Intensity { n: 1.3, q: 0.02 },
-            Intensity { n: 0.7, q: 0.05 },
-            Intensity { n: 0.2, q: -0.01 },
-            Intensity { n: -0.1, q: 0.004 },
+            Intensity {
+                n: 1.3,
+                q: 0.02,
+                g: 0.4,
+            },
+            Intensity {
+                n: 0.7,
+                q: 0.05,
+                g: 0.9,
+            },
+            Intensity {
+                n: 0.2,
+                q: -0.01,
+                g: -0.2,
+            },
+            Intensity {
+                n: -0.1,
+                q: 0.004,
+                g: 0.05,
+            },
         ];
         let runs = [23usize, 40, 9, 23, 2];
         let ms = [1usize, 2, 3, 5, 8];
@@ -304,8 +524,20 @@ mod tests {
         let ms = [10usize, 100, 1000];
         let ec = EstimatorCovariance::new(&ms, &[len], 1.0);
         for (alpha, c) in [
-            (0, Intensity { n: 1.0, q: 0.0 }),
-            (-2, Intensity { n: 0.0, q: 1.0 }),
+            (
+                0,
+                Intensity {
+                    n: 1.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                -2,
+                Intensity {
+                    q: 1.0,
+                    ..Default::default()
+                },
+            ),
         ] {
             for m in ms {
                 let var = ec.cov(m, m, [c; 4]).unwrap(); // Var(A_aa) = Cov(A_aa, A_aa)
@@ -326,21 +558,80 @@ mod tests {
 
     /// The units: tau0 = 0.5 s with intensities per s gives the same covariance as the
     /// samples rescaled to tau0 = 1 (white variance per sample n / tau0, random-walk
-    /// increment variance q tau0).
+    /// increment variance q tau0, flicker as is).
     #[test]
     fn tau0_scales_the_intensities() {
         let runs = [30usize];
         let a = EstimatorCovariance::new(&[2, 3], &runs, 0.5);
         let b = EstimatorCovariance::new(&[2, 3], &runs, 1.0);
-        let c = Intensity { n: 0.8, q: 0.3 };
+        // Flicker's bank is in units of tau0 too, and its g is a variance per sample.
+        let c = Intensity {
+            n: 0.8,
+            q: 0.3,
+            g: 0.7,
+        };
         let per_sample = Intensity {
             n: c.n / 0.5,
             q: c.q * 0.5,
+            g: c.g,
         };
         let (x, y) = (
             a.cov(2, 3, [c; 4]).unwrap(),
             b.cov(2, 3, [per_sample; 4]).unwrap(),
         );
         assert!((x - y).abs() <= 1e-12 * y.abs(), "{x} vs {y}");
+    }
+
+    /// The flicker bank is 1/f noise where the estimator uses it: its AVAR (from the
+    /// closed-form autocorrelation of the second-difference kernel, `2m - 3|d|` up to `m`,
+    /// `|d| - 2m` beyond) is `2 ln2 / pi` per unit `g` to 1.5 % from 1 s to 1000 s for
+    /// runs of 8 h.
+    #[test]
+    fn the_flicker_bank_has_a_flat_allan_floor() {
+        let bank = flicker_bank(28_800, 1.0);
+        let c = |k: usize| bank_cov(&bank, k);
+        let floor = 2.0 * std::f64::consts::LN_2 / std::f64::consts::PI;
+        for m in [1usize, 3, 10, 100, 1000] {
+            let w = |d: usize| -> f64 {
+                let (m, d) = (m as f64, d as f64);
+                if d <= m {
+                    2.0 * m - 3.0 * d
+                } else {
+                    d - 2.0 * m
+                }
+            };
+            let e: f64 = c(0) * w(0) + 2.0 * (1..2 * m).map(|d| w(d) * c(d)).sum::<f64>();
+            let avar = e / (2.0 * (m * m) as f64);
+            assert!(
+                (avar / floor - 1.0).abs() < 0.015,
+                "m {m}: {}",
+                avar / floor
+            );
+        }
+    }
+
+    /// The closed forms of [`geometric`] against the sum term by term, r near 1 included.
+    #[test]
+    fn geometric_sums_match_the_plain_sum() {
+        for r in [0.0, 0.3, 0.99, 0.9999, 1.0 - 1e-7, 1.0 - 1e-11] {
+            for (j1, j2) in [(0i64, 0i64), (0, 10), (3, 300), (7, 5000), (100, 40_000)] {
+                let (g0, g1) = geometric(r, j1, j2);
+                let (mut w0, mut w1) = (0.0f64, 0.0f64);
+                for j in j1..=j2 {
+                    let p = if r == 0.0 && j == 0 {
+                        1.0
+                    } else {
+                        r.powi(j as i32)
+                    };
+                    w0 += p;
+                    w1 += j as f64 * p;
+                }
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1e-300);
+                assert!(
+                    close(g0, w0) && close(g1, w1),
+                    "r {r} {j1}..={j2}: {g0} {g1} vs {w0} {w1}"
+                );
+            }
+        }
     }
 }

@@ -76,12 +76,13 @@
 //! ratio for rho_n because the fit's error at 2 h and more was 20 % above its sigma
 //! (coverage 0.55-0.59), the point's is not. rho_b's fit sigma is propagated through the
 //! three matched fits with the covariance of the Allan points across tau and between
-//! the curves ([`EstimatorCovariance`]: Isserlis' theorem for white and random-walk
-//! noise). Neighbouring overlapping points share most of their data, and with them
-//! taken as independent the fit sigma was a third of the spread at 8 h and Fisher's
-//! bound (rms z 1.22, coverage 0.58); with the correlation it is the larger one from 40
-//! min on (8 h: rms z 1.13, coverage 0.62). Flicker's share of the covariance is not in
-//! that model, which is one reason Fisher's stays as a floor. The retune ([`super::retune`]) moves
+//! the curves ([`EstimatorCovariance`]: Isserlis' theorem for white, random-walk and
+//! flicker noise, the last as a bank of Gauss-Markov processes). Neighbouring
+//! overlapping points share most of their data, and with them taken as independent the
+//! fit sigma was a third of the spread at 8 h and Fisher's bound (rms z 1.22, coverage
+//! 0.58); with the correlation it is the larger one from 40 min on (8 h: rms z 1.07,
+//! coverage 0.63; without flicker in the covariance 1.13 and 0.62). Fisher's stays as a
+//! floor. The retune ([`super::retune`]) moves
 //! a scale parameter to a measured value, lowers it to a bound that is below it, never
 //! raises it to a bound, and moves a correlation only when its sigma is small enough.
 //! How well this is calibrated, and where it is not yet: `tests/integration/online_retune.rs`,
@@ -715,7 +716,8 @@ pub(crate) struct PooledCovariance {
 /// Standard deviation of `rho_b = b_ij / sqrt(b_ii b_jj)` by first-order propagation
 /// through the matched fits (`b = G y` for the three curves, one gain), with the
 /// covariance of the Allan points across tau and between the three curves
-/// ([`EstimatorCovariance`], white and random walk at the pair fit's coefficients). Taking
+/// ([`EstimatorCovariance`]: white, random walk and flicker at the pair fit's
+/// coefficients). Taking
 /// the points as independent made this sigma a third of the spread at 8 h (module doc).
 /// The pooled coefficients stand for every axis (the model's axes are alike), and unlike
 /// the independent-point sigma it has no reduced chi-square inflation: a misfit is left
@@ -738,15 +740,23 @@ fn rho_b_fit_sigma(
     let Some((gain, _)) = wls_gain(&x, &var) else {
         return f64::INFINITY;
     };
-    // Intensities of the channel pairs (i, i), (j, j), (i, j): white and random walk.
+    // Intensities of the channel pairs (i, i), (j, j), (i, j): white, random walk and,
+    // when the design has its column, flicker (design order: white, RRW, flicker).
     let auto = |b: &[f64; 3]| Intensity {
         n: b[0].max(0.0),
         q: b[1].max(0.0),
+        g: if cols > 2 { b[2].max(0.0) } else { 0.0 },
     };
     let (ii, jj) = (auto(bi), auto(bj));
+    let within = |v: f64, a: f64, b: f64| v.clamp(-(a * b).sqrt(), (a * b).sqrt());
     let cross = Intensity {
-        n: bij[0].clamp(-(ii.n * jj.n).sqrt(), (ii.n * jj.n).sqrt()),
-        q: bij[1].clamp(-(ii.q * jj.q).sqrt(), (ii.q * jj.q).sqrt()),
+        n: within(bij[0], ii.n, jj.n),
+        q: within(bij[1], ii.q, jj.q),
+        g: if cols > 2 {
+            within(bij[2], ii.g, jj.g)
+        } else {
+            0.0
+        },
     };
     // Channel 0 = i, 1 = j; curves ii, jj, ij and the gradient of rho_b in their RRW
     // coefficient.

@@ -8,18 +8,19 @@ overlapping Allan covariance on the 10 per decade grid up to --max-tau, and the 
 weighted fits [1/tau, tau/3, 2 ln2/pi] with one gain for the three curves (weights from
 the true model, as the estimator's from its fitted one). Prints the spread of rho_b over
 the seeds, the independent-point fit sigma, and the first-order propagation with the
-covariance of the points (white and random walk, Isserlis; what
-src/estimation/allan/estimator_cov.rs computes).
+covariance of the points (Isserlis): white and random walk only, and with flicker as
+the same bank of Gauss-Markov processes (covariances of 1 s means), as
+src/estimation/allan/estimator_cov.rs computes it.
 
     python3 bench/rho_b_replica.py --hours 8 --seeds 200 --max-tau 1000   # numpy, scipy; 35 s
 
 2026-12-25, this VM: 28 taus up to 1000 s; rho_b mean -0.2008, spread 0.0647; propagated
-with the points independent 0.0218, correlated 0.0603.
+with the points independent 0.0218, correlated 0.0603, with flicker 0.0634.
 """
 import argparse
 
 import numpy as np
-from scipy.signal import lfilter
+from scipy.signal import fftconvolve, lfilter
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--hours", type=float, default=8.0)
@@ -79,7 +80,15 @@ rbs = np.array(rbs)
 
 # Isserlis covariance of the points (white and random walk), per pair of sizes.
 L = len(taus)
-S = np.zeros((3, L, L))
+S = np.zeros((6, L, L))
+# The flicker bank's covariance of 1 s means per unit B^2, every lag of the run.
+x = 1.0 / ct
+c0 = 2 * (np.log(10) / 4 / np.pi) * (x - 1 + np.exp(-x)) / x**2
+b1 = (np.log(10) / 4 / np.pi) * (1 - np.exp(-x)) ** 2 / x**2
+lagK = np.arange(-(T - 1), T)
+Kf = np.zeros(len(lagK))
+for p_, b_, c_ in zip(phi, b1, c0):
+    Kf += np.where(lagK == 0, c_, b_ * p_ ** np.maximum(np.abs(lagK) - 1, 0))
 for p, mk in enumerate(taus):
     for q, ml in enumerate(taus):
         hk = np.r_[-np.ones(mk), np.ones(mk)]
@@ -92,26 +101,44 @@ for p, mk in enumerate(taus):
         Tk, Tl = T + 1 - 2 * mk, T + 1 - 2 * ml
         cnt = np.maximum(0, np.minimum(Tk, lag + Tl) - np.maximum(0, lag))
         norm = 4.0 * mk * mk * ml * ml * Tk * Tl
-        S[:, p, q] = [np.sum(cnt * W * W) / norm, np.sum(cnt * W * R) / norm, np.sum(cnt * R * R) / norm]
+        Fl = fftconvolve(W, Kf)
+        lagF = np.arange(len(Fl)) + lag[0] + lagK[0]
+        cntF = np.maximum(0, np.minimum(Tk, lagF + Tl) - np.maximum(0, lagF))
+        Fin = Fl[lag[0] - lagF[0]:][: len(W)]
+        S[:, p, q] = [
+            np.sum(cnt * W * W) / norm,
+            np.sum(cnt * W * R) / norm,
+            np.sum(cnt * R * R) / norm,
+            np.sum(cnt * W * Fin) / norm,
+            np.sum(cnt * R * Fin) / norm,
+            np.sum(cntF * Fl * Fl) / norm,
+        ]
 n = {(0, 0): scale[0] ** 2 * N**2, (1, 1): scale[1] ** 2 * N**2, (0, 1): scale[0] * scale[1] * rn * N**2}
 q = {(0, 0): scale[0] ** 2 * K**2, (1, 1): scale[1] ** 2 * K**2, (0, 1): scale[0] * scale[1] * rb * K**2}
+fg = {(0, 0): scale[0] ** 2 * B**2, (1, 1): scale[1] ** 2 * B**2, (0, 1): scale[0] * scale[1] * rb * B**2}
 f = lambda d, i, j: d[(min(i, j), max(i, j))]
 curves = [(0, 0), (1, 1), (0, 1)]
 kii, kjj = q[(0, 0)], q[(1, 1)]
 grad = [-rb / (2 * kii), -rb / (2 * kjj), 1 / np.sqrt(kii * kjj)]
 g = G[1]
-quad = [g @ S[t] @ g for t in range(3)]
+quad = [g @ S[t] @ g for t in range(6)]
 var = 0.0
 var_diag = 0.0
+var_flicker = 0.0
 for x, (i, j) in enumerate(curves):
     for y, (c, d) in enumerate(curves):
         ww = f(n, i, c) * f(n, j, d) + f(n, i, d) * f(n, j, c)
         wr = f(n, i, c) * f(q, j, d) + f(q, i, c) * f(n, j, d) + f(n, i, d) * f(q, j, c) + f(q, i, d) * f(n, j, c)
         rr = f(q, i, c) * f(q, j, d) + f(q, i, d) * f(q, j, c)
         var += grad[x] * grad[y] * (ww * quad[0] + wr * quad[1] + rr * quad[2]) / 3
+        wf = f(n, i, c) * f(fg, j, d) + f(fg, i, c) * f(n, j, d) + f(n, i, d) * f(fg, j, c) + f(fg, i, d) * f(n, j, c)
+        rf = f(q, i, c) * f(fg, j, d) + f(fg, i, c) * f(q, j, d) + f(q, i, d) * f(fg, j, c) + f(fg, i, d) * f(q, j, c)
+        ff = f(fg, i, c) * f(fg, j, d) + f(fg, i, d) * f(fg, j, c)
+        var_flicker += grad[x] * grad[y] * (ww * quad[0] + wr * quad[1] + rr * quad[2] + wf * quad[3] + rf * quad[4] + ff * quad[5]) / 3
         dq = [np.sum(g * g * np.diag(S[t])) for t in range(3)]
         var_diag += grad[x] * grad[y] * (ww * dq[0] + wr * dq[1] + rr * dq[2]) / 3
 print(f"{a.hours} h, {a.seeds} seeds, {L} taus up to {taus[-1]} s")
 print(f"rho_b mean {rbs.mean():+.4f}, spread {rbs.std(ddof=1):.4f}")
 print(f"propagated, points independent: {np.sqrt(var_diag):.4f}")
 print(f"propagated, points correlated:  {np.sqrt(var):.4f}")
+print(f"  and flicker in the covariance:  {np.sqrt(var_flicker):.4f}")

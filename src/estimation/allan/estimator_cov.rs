@@ -1,6 +1,6 @@
 //! Covariance of overlapping Allan (co)variance *estimates* across cluster sizes, for
-//! white and random-walk rate noise: how much the points of one Allan curve, and of the
-//! curves of two channels, err together.
+//! white, random-walk and flicker rate noise: how much the points of one Allan curve, and
+//! of the curves of two channels, err together.
 //!
 //! A fit over an Allan curve with 10 points per decade takes neighbouring points as
 //! independent, but the overlapping estimates at `m` and `1.26 m` share most of their
@@ -8,11 +8,11 @@
 //! matched fits errs three times as much as the independent-point covariance says
 //! (`bench/rho_b_replica.py`, a numpy replica of the online estimator's pair fit on its
 //! default grid up to 1000 s, 200 seeds: spread 0.065 against 0.022; this covariance
-//! predicts 0.060 without its flicker part and 0.064 with it).
+//! predicts 0.060 without its flicker part and 0.063 with it).
 //!
 //! Model. Rate samples `y` at period `tau0` are white (variance `n / tau0` per sample,
 //! `AVAR = n / tau`) plus a random walk (increment variance `q tau0` per step, `AVAR ~ q
-//! tau / 3`), Gaussian, in contiguous runs that are independent of each other. The angle
+//! tau / 3`) plus flicker (`AVAR = 2 ln2 / pi g`, below), Gaussian, in contiguous runs that are independent of each other. The angle
 //! second difference at cluster size `m` is `d_m(t) = tau0 sum_u h_m(u) y(t + u)` with
 //! `h_m = -1` on `[0, m)` and `+1` on `[m, 2m)`; for the random walk the same
 //! difference is `sum_v g_m(v - t) e(v)` over the increments `e`, with `g_m(w) =
@@ -33,9 +33,9 @@
 //!                         / (4 m_k^2 m_l^2 T_k T_l)
 //! ```
 //!
-//! with `c_xy = n_xy / tau0 W + q_xy tau0 R` (in rate units) and `n(delta)` the number of
-//! term pairs of one run at lag `delta`, summed over runs. Expanding the products leaves
-//! three sums per pair of cluster sizes that do not depend on the channels ([`Sums`]); a
+//! with `c_xy = n_xy / tau0 W + q_xy tau0 R + g_xy F` (in rate units; `F` below) and
+//! `n(delta)` the number of term pairs of one run at lag `delta`, summed over runs.
+//! Expanding the products leaves six sums per pair of cluster sizes that do not depend on the channels ([`Sums`]); a
 //! channel quadruple is then a few multiplications ([`EstimatorCovariance::cov`]).
 //! This is the computation behind Greenhall's edf (C. A. Greenhall, W. J. Riley,
 //! "Uncertainty of stability variances based on finite differences", PTTI 2003) carried
@@ -49,14 +49,17 @@
 //! `c_xy` gains `g_xy F` with `F = W * c` (a convolution), computed by a forward and a
 //! backward recursion per process inside `W`'s support and in closed form beyond it,
 //! where each process's part decays geometrically and the term counts are linear
-//! ([`geometric`]). Quantization is not modelled.
+//! ([`geometric`]). `W` is symmetric about `l - k` (the kernels are antisymmetric under
+//! reversal), and so are `F` and `n(delta)` (a run's term counts differ by `2 (l - k)`),
+//! so the two tails are equal and one is computed. Quantization is not modelled.
 //!
 //! Cost: per pair of cluster sizes `O((m_k + m_l) P + P^2)` for the `P` processes of the
 //! bank (35 for 8 h runs) times the distinct run lengths long enough for both; for the
-//! online estimator's default grid (10 per decade up to 1000 s, 28 sizes) about 30 ms
-//! per estimate (`online_retune::per_second_cost_for_16_gyros`: 309 -> 358-391 ms for 16
-//! gyros, all pairs, against 290 ms without this covariance; the flicker part is most
-//! of the difference), on the identification thread.
+//! online estimator's default grid (10 per decade up to 1000 s, 28 sizes) it is computed
+//! once per estimate, whatever the number of gyros (`online_retune::per_second_cost_for_16_gyros`,
+//! 3000 s: the estimate for 16 gyros took 290 ms without this covariance, 309 ms with white
+//! and random walk, 358-391 ms with flicker and both tails, 322 ms with one tail and the
+//! process pairs once), on the identification thread.
 
 /// The channel-free sums of one pair of cluster sizes: white x white, white x random walk,
 /// random walk x random walk, and the same with flicker, already divided by `4 m_k^2
@@ -118,7 +121,8 @@ const FLICKER_PER_DECADE: f64 = 4.0;
 /// processes with log-uniform time constants has a 1/f spectrum between its extremes (A.
 /// van der Ziel, Physica 16, 1950), and this bank's AVAR is within 1.1 % of `2 ln2 / pi
 /// g` from `tau0` to a thousandth of the longest time constant (the test below; the Monte
-/// Carlo of `tests/integration/online_retune.rs` draws its flicker from the same bank).
+/// Carlo of `tests/integration/online_retune.rs` draws its flicker from a bank of the same
+/// construction, 0.01 s to 3e6 s, which is this one for 8 h runs).
 /// Returns, per process and per unit `g`, the covariance of `tau0` means: `c0` at lag 0
 /// and `b phi^(|k| - 1)` at lag `k != 0`, as `(phi, b, c0)`.
 pub fn flicker_bank(longest_run: usize, tau0: f64) -> Vec<(f64, f64, f64)> {
@@ -193,7 +197,7 @@ fn pair_sums(
     // phi_p^(|delta - j| - 1)], the sums over j < delta and j > delta by a forward and a
     // backward recursion; beyond [lo, hi] each process's part decays as phi_p per step.
     let mut fl = vec![0.0f64; span];
-    let mut tails: Vec<(f64, f64, f64)> = Vec::new(); // (phi, at hi + 1, at lo - 1)
+    let mut tails: Vec<(f64, f64)> = Vec::new(); // (phi, value at hi + 1)
     let mut fwd = vec![0.0f64; span];
     for &(phi, b, c0) in bank {
         // fwd[i] = sum_{j < i} W(j) phi^(i - 1 - j)
@@ -208,7 +212,7 @@ fn pair_sums(
             fl[i] += c0 * wv[i] + b * (fwd[i] + back);
             back = wv[i] + phi * back;
         }
-        tails.push((phi, b * right, b * back));
+        tails.push((phi, b * right));
     }
     let (mut r_prev, mut r) = (0i128, 0i128); // R(lo - 1), R(lo)
     let mut s = Sums::default();
@@ -232,54 +236,36 @@ fn pair_sums(
     // phi_p^j` at `j` steps past the edge, and the term counts are linear in `j` in at
     // most two pieces per run length, so `sum_j n(j) F(j)^2` is a sum over process pairs
     // of geometric sums in closed form ([`geometric`]).
-    for right in [true, false] {
-        let edge: Vec<(f64, f64)> = tails
-            .iter()
-            .map(|&(phi, r_edge, l_edge)| (phi, if right { r_edge } else { l_edge }))
-            .filter(|&(_, v)| v != 0.0)
-            .collect();
-        // Pieces (A + B j over j1..=j2) of n(delta) with delta = hi + 1 + j or lo - 1 - j.
-        let mut pieces: Vec<(f64, f64, i64, i64)> = Vec::new();
-        for &(a, b, c) in &both {
-            let c = c as f64;
-            if right {
-                // delta >= 0: n = min(a - delta, b), zero from a on.
-                let d0 = hi + 1;
-                let flat_end = (a - b).min(a - 1);
-                if flat_end >= d0 {
-                    pieces.push((c * b as f64, 0.0, 0, flat_end - d0));
-                }
-                let (s0, s1) = ((a - b + 1).max(d0), a - 1);
-                if s1 >= s0 {
-                    // a - delta = a - d0 - j
-                    pieces.push((c * (a - d0) as f64, -c, s0 - d0, s1 - d0));
-                }
-            } else {
-                // delta <= 0: n = min(a, b + delta), zero at -b and below.
-                let d0 = lo - 1;
-                let flat_start = (a - b).max(1 - b);
-                if d0 >= flat_start {
-                    pieces.push((c * a as f64, 0.0, 0, d0 - flat_start));
-                }
-                let (s0, s1) = (1 - b, (a - b - 1).min(d0));
-                if s1 >= s0 {
-                    // b + delta = b + d0 - j
-                    pieces.push((c * (b + d0) as f64, -c, d0 - s1, d0 - s0));
-                }
-            }
+    // The right tail only, doubled: the left one mirrors it (module doc).
+    let edge: Vec<(f64, f64)> = tails.into_iter().filter(|&(_, v)| v != 0.0).collect();
+    // Pieces (A + B j over j1..=j2) of n(delta) with delta = hi + 1 + j (delta >= 0:
+    // n = min(a - delta, b), zero from a on).
+    let d0 = hi + 1;
+    let mut pieces: Vec<(f64, f64, i64, i64)> = Vec::new();
+    for &(a, b, c) in &both {
+        let c = c as f64;
+        if a - b >= d0 {
+            pieces.push((c * b as f64, 0.0, 0, a - b - d0));
         }
-        for &(pp, vp) in &edge {
-            for &(pq, vq) in &edge {
-                let r = pp * pq;
-                let t: f64 = pieces
-                    .iter()
-                    .map(|&(a0, a1, j1, j2)| {
-                        let (g0, g1) = geometric(r, j1, j2);
-                        a0 * g0 + a1 * g1
-                    })
-                    .sum();
-                s.ff += vp * vq * t;
-            }
+        let (s0, s1) = ((a - b + 1).max(d0), a - 1);
+        if s1 >= s0 {
+            // a - delta = a - d0 - j
+            pieces.push((c * (a - d0) as f64, -c, s0 - d0, s1 - d0));
+        }
+    }
+    for (ip, &(pp, vp)) in edge.iter().enumerate() {
+        for (iq, &(pq, vq)) in edge.iter().enumerate().skip(ip) {
+            let r = pp * pq;
+            let t: f64 = pieces
+                .iter()
+                .map(|&(a0, a1, j1, j2)| {
+                    let (g0, g1) = geometric(r, j1, j2);
+                    a0 * g0 + a1 * g1
+                })
+                .sum();
+            // Both tails; both orders of an unequal pair.
+            let twice = if ip == iq { 2.0 } else { 4.0 };
+            s.ff += twice * vp * vq * t;
         }
     }
     let (ww, wr, rr) = (s.ww, s.wr, s.rr);
@@ -297,7 +283,7 @@ fn pair_sums(
 
 /// `(sum r^j, sum j r^j)` over `j1..=j2` (`0 <= r < 1`, `0 <= j1`): term by term for
 /// short ranges, else in closed form, with `expm1` where `r` is near 1 and a Taylor series
-/// in `n ln r` where even that would cancel.
+/// in `n ln r` (below 2e-4) where even that would cancel.
 fn geometric(r: f64, j1: i64, j2: i64) -> (f64, f64) {
     if j2 < j1 || r <= 0.0 {
         return if r <= 0.0 && j1 == 0 && j2 >= 0 {
@@ -322,11 +308,11 @@ fn geometric(r: f64, j1: i64, j2: i64) -> (f64, f64) {
     let one_minus_rn = -(n * l).exp_m1();
     let one_minus_r = -l.exp_m1();
     let s0 = one_minus_rn / one_minus_r;
-    let s1 = if -l * n > 1e-3 {
+    let s1 = if -l * n > 2e-4 {
         // r (1 - n r^(n-1) + (n-1) r^n) / (1-r)^2 = (r / (1 - r)) (s0 - n r^(n-1))
         r / one_minus_r * (s0 - n * ((n - 1.0) * l).exp())
     } else {
-        // sum i e^(l i) = A1 + l A2 + l^2 A3 / 2 (relative error below (n l)^3).
+        // sum i e^(l i) = A1 + l A2 + l^2 A3 / 2 (relative error below (n l)^3 / 15).
         let a1 = n * (n - 1.0) / 2.0;
         let a2 = (n - 1.0) * n * (2.0 * n - 1.0) / 6.0;
         let a3 = a1 * a1;
@@ -422,8 +408,10 @@ mod tests {
     /// the samples' covariance (white: identity; random walk: `min(t, s) + 1`; flicker:
     /// the bank's covariance at every lag), and Isserlis over every pair of terms.
     fn brute(mk: usize, ml: usize, runs: &[usize], x: [Intensity; 4]) -> f64 {
-        let bank = flicker_bank(runs.iter().copied().max().unwrap_or(0), 1.0);
-        let flick = |k: usize| bank_cov(&bank, k);
+        let longest = runs.iter().copied().max().unwrap_or(0);
+        let bank = flicker_bank(longest, 1.0);
+        let table: Vec<f64> = (0..=longest).map(|k| bank_cov(&bank, k)).collect();
+        let flick = |k: usize| table[k];
         let mut num = 0.0;
         let (mut tk, mut tl) = (0usize, 0usize);
         for &len in runs {
@@ -503,6 +491,16 @@ mod tests {
             }
         }
         assert_eq!(ec.sums(4, 1), None);
+        // A run long enough for the tails' closed forms (pieces of 256 lags and more).
+        let long = EstimatorCovariance::new(&[1, 2, 3], &[300, 290], 1.0);
+        for (mk, ml) in [(1usize, 1usize), (1, 3), (3, 2)] {
+            let want = brute(mk, ml, &[300, 290], x);
+            let got = long.cov(mk, ml, x).unwrap();
+            assert!(
+                (got - want).abs() <= 1e-11 * want.abs(),
+                "long runs, m {mk} {ml}: {got} vs {want}"
+            );
+        }
         // A quadratic form over the points is the sum of its covariances.
         let (u, v) = ([0.3, -1.0, 2.0], [1.5, 0.25, -0.5]);
         let sub = [2usize, 5, 8];
@@ -584,8 +582,8 @@ mod tests {
 
     /// The flicker bank is 1/f noise where the estimator uses it: its AVAR (from the
     /// closed-form autocorrelation of the second-difference kernel, `2m - 3|d|` up to `m`,
-    /// `|d| - 2m` beyond) is `2 ln2 / pi` per unit `g` to 1.5 % from 1 s to 1000 s for
-    /// runs of 8 h.
+    /// `|d| - 2m` beyond) is `2 ln2 / pi` per unit `g` to 1.2 % from 1 s to 1000 s for
+    /// runs of 8 h (1.09 % at 1 s, the worst).
     #[test]
     fn the_flicker_bank_has_a_flat_allan_floor() {
         let bank = flicker_bank(28_800, 1.0);
@@ -603,7 +601,7 @@ mod tests {
             let e: f64 = c(0) * w(0) + 2.0 * (1..2 * m).map(|d| w(d) * c(d)).sum::<f64>();
             let avar = e / (2.0 * (m * m) as f64);
             assert!(
-                (avar / floor - 1.0).abs() < 0.015,
+                (avar / floor - 1.0).abs() < 0.012,
                 "m {m}: {}",
                 avar / floor
             );

@@ -192,7 +192,8 @@ fn pair_sums(
             .sum::<i64>() as f64
     };
     let span = (hi - lo + 1) as usize;
-    let wv: Vec<f64> = (lo..=hi).map(|d| w(d) as f64).collect();
+    let wi: Vec<i64> = (lo..=hi).map(w).collect();
+    let wv: Vec<f64> = wi.iter().map(|&v| v as f64).collect();
     // Flicker: F(delta) = sum_p [c0_p W(delta) + b_p sum_{j != delta} W(j)
     // phi_p^(|delta - j| - 1)], the sums over j < delta and j > delta by a forward and a
     // backward recursion; beyond [lo, hi] each process's part decays as phi_p per step.
@@ -229,7 +230,7 @@ fn pair_sums(
             s.ff += c * ff * ff;
         }
         // R(d + 1) = 2 R(d) - R(d - 1) - W(d).
-        let next = 2 * r - r_prev - w(d) as i128;
+        let next = 2 * r - r_prev - wi[i] as i128;
         (r_prev, r) = (r, next);
     }
     // Flicker beyond [lo, hi] (only ff: W and R are zero there): there it is `sum_p v_p
@@ -268,13 +269,12 @@ fn pair_sums(
             s.ff += twice * vp * vq * t;
         }
     }
-    let (ww, wr, rr) = (s.ww, s.wr, s.rr);
-    let (fk, fl) = (mk as f64, ml as f64);
-    let norm = 4.0 * fk * fk * fl * fl * total_k as f64 * total_l as f64;
+    let (fk, fm) = (mk as f64, ml as f64);
+    let norm = 4.0 * fk * fk * fm * fm * total_k as f64 * total_l as f64;
     Sums {
-        ww: ww / norm / (tau0 * tau0),
-        wr: wr / norm,
-        rr: rr / norm * tau0 * tau0,
+        ww: s.ww / norm / (tau0 * tau0),
+        wr: s.wr / norm,
+        rr: s.rr / norm * tau0 * tau0,
         wf: s.wf / norm / tau0,
         rf: s.rf / norm * tau0,
         ff: s.ff / norm,

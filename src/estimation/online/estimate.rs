@@ -558,8 +558,7 @@ fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3
     if rows.len() < cols || cols == 0 {
         return None;
     }
-    let x = nalgebra::DMatrix::from_fn(rows.len(), cols, |k, j| rows[k].0[j]);
-    let var: Vec<f64> = rows.iter().map(|r| 1.0 / (r.2 * r.2)).collect();
+    let (x, var) = design(rows, cols);
     let (gain, normal_inv) = wls_gain(&x, &var)?;
     let y = nalgebra::DVector::from_iterator(rows.len(), rows.iter().map(|r| r.1));
     let b = &gain * &y;
@@ -583,6 +582,13 @@ fn wls(rows: &[([f64; 3], f64, f64)], cols: usize) -> Option<([f64; 3], [[f64; 3
         }
     }
     Some((beta, cov))
+}
+
+/// The design matrix (first `cols` columns) and the variances of rows `(x, y, 1 / sd)`.
+fn design(rows: &[([f64; 3], f64, f64)], cols: usize) -> (nalgebra::DMatrix<f64>, Vec<f64>) {
+    let x = nalgebra::DMatrix::from_fn(rows.len(), cols, |k, j| rows[k].0[j]);
+    let var = rows.iter().map(|r| 1.0 / (r.2 * r.2)).collect();
+    (x, var)
 }
 
 /// Weighted least squares of design `x` with `W = diag(1 / var)`: the gain `G = (X' W
@@ -643,7 +649,8 @@ fn fit_pair(
     (pii, pjj, pij): (&[Point], &[Point], &[Point]),
     fi: &NoiseFit,
     fj: &NoiseFit,
-    ec: &PooledCovariance,
+    ec: &std::cell::OnceCell<PooledCovariance>,
+    make_ec: impl FnOnce() -> PooledCovariance,
 ) -> Option<PairFit> {
     // The flicker column whenever both models hold a flicker term, resolved or not: a
     // cross flicker left out of the design is split between the other two columns.
@@ -686,7 +693,13 @@ fn fit_pair(
     };
     let (_, sn) = ratio(0);
     let (rb, _) = ratio(1);
-    let sb = rho_b_fit_sigma(pij, &cross_rows, cols, [&bi, &bj, &bij], rb, ec);
+    // The covariance is built at the first pair whose rho_b needs it (not for one gyro).
+    let sb = if bi[1] > 0.0 && bj[1] > 0.0 && rb.is_finite() {
+        let ec = ec.get_or_init(make_ec);
+        rho_b_fit_sigma(pij, &cross_rows, cols, [&bi, &bj, &bij], rb, ec)
+    } else {
+        f64::INFINITY
+    };
     let sd = |k: usize| {
         if k < cols {
             cov[k][k].max(0.0).sqrt()
@@ -708,7 +721,7 @@ fn fit_pair(
 /// The covariance of the pooled Allan estimates across tau ([`EstimatorCovariance`]) and
 /// the number of axes pooled (independent, so the covariance of their mean is `1 / axes`
 /// of one axis's).
-pub(crate) struct PooledCovariance {
+struct PooledCovariance {
     cov: EstimatorCovariance,
     axes: f64,
 }
@@ -735,8 +748,7 @@ fn rho_b_fit_sigma(
     if !(kii > 0.0 && kjj > 0.0 && rb.is_finite()) {
         return f64::INFINITY;
     }
-    let x = nalgebra::DMatrix::from_fn(rows.len(), cols, |k, j| rows[k].0[j]);
-    let var: Vec<f64> = rows.iter().map(|r| 1.0 / (r.2 * r.2)).collect();
+    let (x, var) = design(rows, cols);
     let Some((gain, _)) = wls_gain(&x, &var) else {
         return f64::INFINITY;
     };
@@ -942,7 +954,8 @@ pub(crate) fn estimate(
         pooled_pts.push(pts);
     }
     let ms: Vec<usize> = idxs.iter().map(|&i| accs[0].cluster_sizes()[i]).collect();
-    let pooled_cov = PooledCovariance {
+    let pooled_cov = std::cell::OnceCell::new();
+    let make_ec = || PooledCovariance {
         cov: EstimatorCovariance::new(&ms, &accs[0].run_lengths(), 1.0),
         axes: accs.len() as f64,
     };
@@ -957,7 +970,7 @@ pub(crate) fn estimate(
             let (fi, fj) = (&gyros[i].fit, &gyros[j].fit);
             let pts = curve(&all, &idxs, i, j);
             let curves = (&pooled_pts[i][..], &pooled_pts[j][..], &pts[..]);
-            let Some(pair) = fit_pair(curves, fi, fj, &pooled_cov) else {
+            let Some(pair) = fit_pair(curves, fi, fj, &pooled_cov, make_ec) else {
                 continue;
             };
             let measured = |t: usize| {

@@ -59,6 +59,8 @@ pub struct LinearModel {
     pub body_velocity_m_s: Vec3,
     pub random_rms_m_s2: Vec3,
     pub random_bandwidth_hz: f64,
+    pub random_low_hz: f64,
+    pub speed_from_accel: bool,
     pub components: usize,
     pub thrust_fraction: f64,
     pub drag_per_s: f64,
@@ -245,10 +247,27 @@ fn linear(l: &LinearAccelParams) -> Result<LinearModel, SimParamError> {
     if !(0.0..=1.0).contains(&c) {
         return err(key("thrust_fraction"), format!("{c} is outside [0, 1]"));
     }
+    let band = positive(&key("random_bandwidth_hz"), l.random_bandwidth_hz)?;
+    let low = non_negative(&key("random_low_hz"), l.random_low_hz)?;
+    if low >= band {
+        return err(
+            key("random_low_hz"),
+            format!("{low} Hz is not below random_bandwidth_hz ({band} Hz)"),
+        );
+    }
+    let v0 = finite3(&key("body_velocity_m_s"), l.body_velocity_m_s)?;
+    if l.speed_from_accel && !(low > 0.0 && math::norm(&v0) > 0.0) {
+        return err(
+            key("speed_from_accel"),
+            "needs random_low_hz > 0 (a bounded speed) and a non-zero body_velocity_m_s",
+        );
+    }
     Ok(LinearModel {
-        body_velocity_m_s: finite3(&key("body_velocity_m_s"), l.body_velocity_m_s)?,
+        body_velocity_m_s: v0,
         random_rms_m_s2: non_negative3(&key("random_rms_m_s2"), l.random_rms_m_s2)?,
-        random_bandwidth_hz: positive(&key("random_bandwidth_hz"), l.random_bandwidth_hz)?,
+        random_bandwidth_hz: band,
+        random_low_hz: low,
+        speed_from_accel: l.speed_from_accel,
         components: l.components,
         thrust_fraction: c,
         drag_per_s: non_negative(&key("drag_per_s"), l.drag_per_s)?,
@@ -385,7 +404,9 @@ impl EffectConstants {
             for (axis, rms) in lin.iter_mut().zip(l.random_rms_m_s2) {
                 let amp = rms * (2.0 / l.components as f64).sqrt();
                 for _ in 0..l.components {
-                    let f = l.random_bandwidth_hz * (1.0 - linear_stream.uniform());
+                    let f = l.random_low_hz
+                        + (l.random_bandwidth_hz - l.random_low_hz)
+                            * (1.0 - linear_stream.uniform());
                     let phase = 2.0 * std::f64::consts::PI * linear_stream.uniform();
                     axis.push((amp, 2.0 * std::f64::consts::PI * f, phase));
                 }
@@ -396,6 +417,28 @@ impl EffectConstants {
             g_sens,
             linear: lin,
         }
+    }
+
+    /// The body velocity at `t`, m/s: `v0`, or with `speed_from_accel` `v0 + e0 int_0^t
+    /// (e0 . a) dt`, the integral of each component in closed form,
+    /// `int_0^t c sin(w s + p) ds = c (cos p - cos(w t + p)) / w`.
+    pub fn body_velocity(&self, l: &LinearModel, t: f64) -> Vec3 {
+        let v0 = l.body_velocity_m_s;
+        let speed = math::norm(&v0);
+        if !l.speed_from_accel || speed <= 0.0 {
+            return v0;
+        }
+        let e0 = math::scale(&v0, 1.0 / speed);
+        let dv: f64 = (0..3)
+            .map(|a| {
+                e0[a]
+                    * self.linear[a]
+                        .iter()
+                        .map(|(c, w, p)| c * (p.cos() - (w * t + p).cos()) / w)
+                        .sum::<f64>()
+            })
+            .sum();
+        math::add(&v0, &math::scale(&e0, dv))
     }
 
     /// The random linear acceleration at `t`, body frame, m/s^2.

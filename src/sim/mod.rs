@@ -327,7 +327,7 @@ impl Simulator {
         let mut f = effects::gravity_part(&qs, m.gravity_m_s2, c);
         if let (Some(l), Some(fx)) = (&m.effects.linear, &self.fx) {
             f = math::add(&f, &fx.consts.linear_accel(s));
-            f = math::add(&f, &math::cross(&w, &l.body_velocity_m_s));
+            f = math::add(&f, &math::cross(&w, &fx.consts.body_velocity(l, s)));
             if l.drag_per_s > 0.0 {
                 let drag = math::scale(&fx.drag_velocity, -l.drag_per_s);
                 f = math::add(&f, &math::rotate_nav_to_body(&qs, &drag));

@@ -421,6 +421,17 @@ pub struct LinearAccelParams {
     /// Bandwidth of the random acceleration, Hz. Default 1.
     #[serde(default = "default_linear_bandwidth")]
     pub random_bandwidth_hz: f64,
+    /// Lower edge of the random acceleration's band, Hz (frequencies uniform in
+    /// `[random_low_hz, random_bandwidth_hz]`). Default 0.
+    #[serde(default)]
+    pub random_low_hz: f64,
+    /// The random acceleration along `body_velocity_m_s` is the derivative of the speed:
+    /// the body velocity is `v0 + e0 int_0^t (e0 . a) dt` (`e0` its direction), so a
+    /// vehicle's speed changes with its longitudinal acceleration instead of being held.
+    /// Needs `random_low_hz > 0` (a bounded speed) and a non-zero `body_velocity_m_s`.
+    /// Default false.
+    #[serde(default)]
+    pub speed_from_accel: bool,
     #[serde(default = "default_components")]
     pub components: usize,
     /// Thrust coupling c in [0, 1] of a multirotor holding altitude: the gravity part of

@@ -401,6 +401,66 @@ fn every_filter_stays_finite_on_the_platform_scenarios() {
     }
 }
 
+/// RMS roll and pitch, rad.
+type Tilt = [f64; 2];
+
+/// RMS roll and pitch (rad) over seeds 1..=3 (120 s, from `SETTLE_S`) of the MEKF with
+/// `settings` and of Madgwick, Mahony and Fusion tuned on seed 101 for `metric`, as in the
+/// evaluation (docs/attitude/RESULTS.md, "Platforms"): ours, then theirs with their gains.
+fn tilt_against_tuned_baselines(
+    sc: &Scenario,
+    metric: baselines::Metric,
+    settings: &[vgyro::estimation::attitude::AttitudeSettings],
+) -> (Vec<Tilt>, Vec<(Gains, Tilt)>) {
+    let tuning = record(sc, 101, 60.0).unwrap();
+    let gains: Vec<Gains> = ["madgwick", "mahony", "fusion"]
+        .iter()
+        .map(|k| baselines::tune_by(&baselines::grid_wide(k), &tuning, SETTLE_S, metric).0)
+        .collect();
+    let mut ours = vec![ErrStats::default(); settings.len()];
+    let mut theirs = vec![ErrStats::default(); gains.len()];
+    for seed in [1, 2, 3] {
+        let recs = record(sc, seed, 120.0).unwrap();
+        let (_, sb, _) = run_all(sc, &recs, &gains);
+        for (t, b) in theirs.iter_mut().zip(&sb) {
+            t.merge(b);
+        }
+        for (o, st) in ours.iter_mut().zip(settings) {
+            let mut v = sc.clone();
+            v.attitude = *st;
+            o.merge(&run_all(&v, &recs, &[]).0);
+        }
+    }
+    let tilt = |e: &ErrStats| {
+        let r = e.rms();
+        [r[0], r[1]]
+    };
+    for (o, st) in ours.iter().zip(settings) {
+        let r = tilt(o);
+        println!(
+            "MEKF (turn fit window {} s): roll / pitch {:.3} / {:.3} deg",
+            st.accel_turn_time_constant_s,
+            r[0] / DEG,
+            r[1] / DEG
+        );
+    }
+    let theirs: Vec<(Gains, Tilt)> = gains
+        .iter()
+        .zip(&theirs)
+        .map(|(g, t)| (*g, tilt(t)))
+        .collect();
+    for (g, r) in &theirs {
+        println!(
+            "{} ({}): roll / pitch {:.3} / {:.3} deg",
+            g.name(),
+            g.describe(),
+            r[0] / DEG,
+            r[1] / DEG
+        );
+    }
+    (ours.iter().map(tilt).collect(), theirs)
+}
+
 #[test]
 #[cfg_attr(debug_assertions, ignore = "release only")]
 fn the_quadrotor_tilt_beats_the_tuned_baselines() {
@@ -410,39 +470,9 @@ fn the_quadrotor_tilt_beats_the_tuned_baselines() {
     // Mahony and Fusion, each tuned on its own seed for the tilt error as in the evaluation
     // (docs/attitude/RESULTS.md, "Platforms": seeds 1..=3, 120 s, from 10 s).
     let sc = Scenario::load("quadrotor").unwrap();
-    let tuning = record(&sc, 101, 60.0).unwrap();
-    let gains: Vec<Gains> = ["madgwick", "mahony", "fusion"]
-        .iter()
-        .map(|k| {
-            let grid = baselines::grid_wide(k);
-            baselines::tune_by(&grid, &tuning, SETTLE_S, baselines::Metric::Tilt).0
-        })
-        .collect();
-    let mut ours = ErrStats::default();
-    let mut theirs = vec![ErrStats::default(); gains.len()];
-    for seed in [1, 2, 3] {
-        let recs = record(&sc, seed, 120.0).unwrap();
-        let (s, sb, _) = run_all(&sc, &recs, &gains);
-        ours.merge(&s);
-        for (t, b) in theirs.iter_mut().zip(&sb) {
-            t.merge(b);
-        }
-    }
-    let o = ours.rms();
-    println!(
-        "MEKF roll / pitch {:.3} / {:.3} deg",
-        o[0] / DEG,
-        o[1] / DEG
-    );
-    for (g, t) in gains.iter().zip(&theirs) {
-        let b = t.rms();
-        println!(
-            "{} ({}): roll / pitch {:.3} / {:.3} deg",
-            g.name(),
-            g.describe(),
-            b[0] / DEG,
-            b[1] / DEG
-        );
+    let (ours, theirs) = tilt_against_tuned_baselines(&sc, baselines::Metric::Tilt, &[sc.attitude]);
+    let o = ours[0];
+    for (g, b) in &theirs {
         for (a, axis) in ["roll", "pitch"].iter().enumerate() {
             assert!(
                 o[a] < b[a],
@@ -458,5 +488,40 @@ fn the_quadrotor_tilt_beats_the_tuned_baselines() {
         "MEKF roll / pitch {} / {} deg",
         o[0] / DEG,
         o[1] / DEG
+    );
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release only")]
+fn the_vehicle_roll_beats_the_tuned_baselines_by_the_turn_fit() {
+    // Issue 14: on the simulated ground vehicle every turn's centripetal acceleration
+    // (omega x v, 2 m/s^2 at 10 deg/s and 12 m/s, with the speed changing by the
+    // longitudinal acceleration) tilts an accelerometer-aided estimate sideways. With the
+    // body velocity fitted from the turns (turns.rs; the default) the MEKF's RMS roll must
+    // be below Madgwick's, Mahony's and Fusion's (tuned on the total error, as in the
+    // evaluation), and without the fit it must not be: the fit is what does it. Pitch is
+    // not asserted: the longitudinal acceleration is not a turn, and Madgwick and Mahony
+    // take pitch from the magnetometer's full vector, which the default heading-only
+    // update does not (docs/attitude/RESULTS.md).
+    let sc = Scenario::load("vehicle").unwrap();
+    let mut off = sc.attitude;
+    off.accel_turn_time_constant_s = 0.0;
+    let (ours, theirs) =
+        tilt_against_tuned_baselines(&sc, baselines::Metric::Total, &[sc.attitude, off]);
+    let best = theirs
+        .iter()
+        .map(|(_, r)| r[0])
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        ours[0][0] < best,
+        "roll {} deg against the best baseline's {} deg",
+        ours[0][0] / DEG,
+        best / DEG
+    );
+    assert!(
+        ours[1][0] > best,
+        "without the fit, roll {} deg against {} deg",
+        ours[1][0] / DEG,
+        best / DEG
     );
 }

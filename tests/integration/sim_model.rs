@@ -1044,6 +1044,8 @@ fn transport_and_thrust_terms_follow_their_formulas() {
             body_velocity_m_s: [10.0, 0.0, 0.0],
             random_rms_m_s2: [0.0; 3],
             random_bandwidth_hz: 1.0,
+            random_low_hz: 0.0,
+            speed_from_accel: false,
             components: 16,
             thrust_fraction: 0.0,
             drag_per_s: 0.0,
@@ -1074,6 +1076,50 @@ fn transport_and_thrust_terms_follow_their_formulas() {
     }
 }
 
+#[test]
+fn a_speed_from_the_acceleration_is_its_integral_in_every_turn() {
+    // speed_from_accel: the longitudinal random acceleration changes the forward speed, so
+    // in a constant turn (yaw 0.2 rad/s) f_y = 0.2 (10 + int_0^t f_x dt), checked against
+    // the trapezoid integral of the simulated f_x; without it f_y stays 2 m/s^2.
+    let lin = |from_accel: bool| LinearAccelParams {
+        body_velocity_m_s: [10.0, 0.0, 0.0],
+        random_rms_m_s2: [1.0, 0.0, 0.0],
+        random_bandwidth_hz: 0.5,
+        random_low_hz: 0.05,
+        speed_from_accel: from_accel,
+        components: 16,
+        thrust_fraction: 0.0,
+        drag_per_s: 0.0,
+    };
+    let p = |from_accel| SimParams {
+        motion: steps(vec![step(0.0, 100.0, "z", 0.2 / DEG)]),
+        linear_accel: Some(lin(from_accel)),
+        ..SimParams::ideal()
+    };
+    let n = 20_000;
+    let st = run(&mut sim(&p(true), 3), n);
+    let dt = 1.0 / p(true).sample_rate_hz;
+    let (mut integral, mut worst, mut moved) = (0.0_f64, 0.0_f64, 0.0_f64);
+    for k in 1..n {
+        integral += 0.5 * dt * (st[k - 1].accel_m_s2[0] + st[k].accel_m_s2[0]);
+        let speed = st[k].accel_m_s2[1] / 0.2;
+        worst = worst.max((speed - 10.0 - integral).abs());
+        moved = moved.max(integral.abs());
+    }
+    assert!(moved > 0.5, "the speed moved by {moved} m/s only");
+    assert!(worst < 1e-3, "speed off its integral by {worst} m/s");
+    let held = run(&mut sim(&p(false), 3), 2000);
+    assert!(held.iter().all(|x| (x.accel_m_s2[1] - 2.0).abs() < 1e-12));
+    // A speed from an acceleration with power down to 0 Hz is unbounded: refused, named.
+    let mut bad = p(true);
+    bad.linear_accel = Some(LinearAccelParams {
+        random_low_hz: 0.0,
+        ..lin(true)
+    });
+    let e = bad.validate(1, &[I3]).unwrap_err().to_string();
+    assert!(e.contains("simulator.linear_accel.speed_from_accel"), "{e}");
+}
+
 /// An ideal board held at a 30 deg roll with thrust coupling `c` and drag `k` (1/s).
 fn held_roll_with_thrust(c: f64, k: f64) -> SimParams {
     SimParams {
@@ -1082,6 +1128,8 @@ fn held_roll_with_thrust(c: f64, k: f64) -> SimParams {
             body_velocity_m_s: [0.0; 3],
             random_rms_m_s2: [0.0; 3],
             random_bandwidth_hz: 1.0,
+            random_low_hz: 0.0,
+            speed_from_accel: false,
             components: 16,
             thrust_fraction: c,
             drag_per_s: k,
@@ -1122,6 +1170,8 @@ fn random_linear_acceleration_has_the_configured_rms_per_axis() {
             body_velocity_m_s: [0.0; 3],
             random_rms_m_s2: [1.0, 0.0, 3.0],
             random_bandwidth_hz: 2.0,
+            random_low_hz: 0.0,
+            speed_from_accel: false,
             components: 64,
             thrust_fraction: 0.0,
             drag_per_s: 0.0,
@@ -1475,6 +1525,8 @@ fn effect_keys_are_validated_with_their_full_names() {
                 body_velocity_m_s: [0.0; 3],
                 random_rms_m_s2: [0.0; 3],
                 random_bandwidth_hz: 1.0,
+                random_low_hz: 0.0,
+                speed_from_accel: false,
                 components: 16,
                 thrust_fraction: 1.5,
                 drag_per_s: 0.0,

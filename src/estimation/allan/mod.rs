@@ -42,7 +42,9 @@ pub mod stream;
 pub mod streaming;
 pub mod taus;
 
-pub use confidence::{chi2_quantile, confidence_bounds, edf_greenhall, edf_simple, ONE_SIGMA};
+pub use confidence::{
+    chi2_quantile, confidence_bounds, edf_greenhall, edf_simple, student_t_quantile, ONE_SIGMA,
+};
 pub use covariance::StreamingCovariance;
 pub use deviation::{
     compute, compute_threads, edf_for, AllanConfig, Data, DevPoint, NoiseChoice, Statistic,

@@ -41,6 +41,7 @@
 
 use super::adapt::{Scales, Transported};
 use super::output::{AttitudeCounters, AttitudeFlags, AttitudeOutput};
+use super::turns::Turns;
 use crate::estimation::math::{self, Mat3, Quat, Vec3};
 use nalgebra::{Matrix3, Matrix6, SMatrix};
 
@@ -92,6 +93,9 @@ pub struct AttitudeFilter {
     /// The accelerometer's multi-scale statistics (readings that reached the update, and
     /// every valid one while averaging towards initialisation).
     pub(super) accel_scales: Scales,
+    /// The fit of the body velocity from the turns (`turns.rs`), whose centripetal
+    /// acceleration the accelerometer update takes off its readings.
+    pub(super) turns: Turns,
     /// Board time (accepted accelerometer updates) since the one-second spread was last at
     /// least twice the sensor's noise; the statistics stop past `SCALES_QUIET_S` (adapt.rs).
     pub(super) scales_quiet_s: f64,
@@ -191,6 +195,7 @@ impl AttitudeFilter {
             accel_stats: Transported::default(),
             mag_stats: Transported::default(),
             accel_scales: Scales::default(),
+            turns: Turns::default(),
             scales_quiet_s: 0.0,
             last_dt: 0.0,
             avg_t_s: 0.0,
@@ -208,6 +213,7 @@ impl AttitudeFilter {
         self.accel_stats.reset();
         self.mag_stats.reset();
         self.accel_scales.reset();
+        self.turns.reset();
         self.scales_quiet_s = 0.0;
         self.avg_t_s = 0.0;
         self.last_dt = 0.0;
@@ -629,6 +635,12 @@ impl AttitudeFilter {
     /// Attitude body -> ENU, `[w, x, y, z]`.
     pub fn quaternion(&self) -> Quat {
         self.q
+    }
+
+    /// The body velocity fitted from the turns (`turns.rs`), m/s, body axes: its resolved
+    /// components, the others zero; `None` while none is resolved or the fit is off.
+    pub fn turn_velocity(&self) -> Option<Vec3> {
+        self.turns.velocity()
     }
 
     /// Residual bias estimate `b_hat`, rad/s.

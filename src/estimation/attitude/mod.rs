@@ -25,6 +25,8 @@
 //!   Joseph update, injection and reset `G = I - [dtheta/2 x]` (applied), recovery:
 //!   `update.rs`;
 //! - the accelerometer's online noise estimate and the transported averages: `adapt.rs`;
+//! - the body velocity fitted from the turns, whose centripetal acceleration `omega x v`
+//!   is taken off the accelerometer's readings: `turns.rs`;
 //! - TRIAD initialisation: `triad.rs`; settings and errors: `settings.rs`; outputs and
 //!   flags: `output.rs`; quaternion and vector helpers: `estimation/math.rs` (nalgebra, shared with the simulator);
 //!   6x6 algebra: nalgebra's `Matrix6`, `SMatrix` and `Cholesky` (on the stack); the gates' chi-square quantiles are
@@ -47,7 +49,10 @@
 //! acceleration is not averaged as if it were white. The gates stay for real outliers and
 //! scale with the measured spread: one reading's norm (bursts), the transported mean's
 //! norm (sustained linear acceleration, free fall), the chi-square test of the innovation.
-//! Equations in `adapt.rs` and [`AttitudeFilter::update_accel`].
+//! Equations in `adapt.rs` and [`AttitudeFilter::update_accel`]. A turning vehicle's
+//! centripetal acceleration is not noise and not an outlier: it is `omega x v`, with the
+//! body velocity `v` fitted from how the readings vary with the rate (`turns.rs`) and
+//! taken off each reading before any of this.
 //!
 //! # Start without rest, and absent sensors
 //!
@@ -84,6 +89,7 @@ mod output;
 
 mod settings;
 mod triad;
+mod turns;
 mod update;
 
 pub use filter::{AttitudeFilter, Mat6, UNAIDED_AFTER_S, UNKNOWN_ANGLE_VAR};

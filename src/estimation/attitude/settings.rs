@@ -71,6 +71,10 @@ pub struct AttitudeSettings {
     pub accel_norm_gate_m_s2: f64,
     /// Probability of the chi-square(3) innovation gate of the accelerometer, in (0, 1).
     pub accel_gate_probability: f64,
+    /// Window of the fit of the body velocity from the turns, s (`turns.rs`): the
+    /// accelerometer update takes the turns' centripetal acceleration `omega x v_hat` off
+    /// its readings where the fit resolves `v_hat`. 0 disables the correction.
+    pub accel_turn_time_constant_s: f64,
     /// Magnetometer noise after calibration, std per sample and axis, uT.
     pub mag_noise_std_ut: f64,
     /// The magnetometer is used only while `| |m_cal| - F | <` this, uT.
@@ -128,6 +132,12 @@ impl AttitudeSettings {
     ///   linear acceleration; with vibration the gate widens with the measured spread
     ///   (`sqrt(chi2_1(0.999)) = 3.3` sigma) so that it keeps rejecting only outliers;
     /// - gates at probability 0.999: one good reading in a thousand refused;
+    /// - `accel_turn_time_constant_s = 20`: the exponential window holds about 40 s, forty
+    ///   of the one-second residuals the fit counts as independent (`turns.rs`), enough for
+    ///   a few turns at city speeds, and a speed change is followed within half a minute.
+    ///   The fit corrects only components it resolves at 99.9 %, so a platform with no
+    ///   steady body velocity (a hand, a hovering rotor, the seven real quadrotor flights)
+    ///   is left as it was;
     /// - a 0.3 uT magnetometer (inflated to 0.5 uT for the residuals that vary with the
     ///   attitude), the simulator's default field (50 uT, dip 60 deg, declination 0): set
     ///   the local field;
@@ -153,6 +163,7 @@ impl AttitudeSettings {
         accel_noise_time_constant_s: 1.0,
         accel_norm_gate_m_s2: 0.5,
         accel_gate_probability: 0.999,
+        accel_turn_time_constant_s: 20.0,
         mag_noise_std_ut: 0.5,
         mag_residual_std_ut: 0.0,
         mag_norm_gate_ut: 10.0,
@@ -225,6 +236,8 @@ pub(super) struct Derived {
     /// `sqrt(chi2_1(accel_gate_probability))`: the per-sample norm gate in sigmas.
     pub accel_norm_sigmas: f64,
     pub accel_tau_s: f64,
+    /// `accel_turn_time_constant_s`, `None` when 0.
+    pub turn_tau_s: Option<f64>,
     pub mag_var: f64,
     /// `mag_residual_std_ut^2`, uT^2 per axis.
     pub mag_residual_var: f64,
@@ -288,6 +301,10 @@ impl AttitudeSettings {
             self.accel_noise_time_constant_s,
         )?;
         let pa = probability("accel_gate_probability", self.accel_gate_probability)?;
+        let tau_turn = non_negative(
+            "accel_turn_time_constant_s",
+            self.accel_turn_time_constant_s,
+        )?;
         let sm = positive("mag_noise_std_ut", self.mag_noise_std_ut)?;
         let sc = non_negative("mag_residual_std_ut", self.mag_residual_std_ut)?;
         let gm = positive("mag_norm_gate_ut", self.mag_norm_gate_ut)?;
@@ -350,6 +367,7 @@ impl AttitudeSettings {
             accel_chi2: chi2_quantile(pa, 3.0),
             accel_norm_sigmas: chi2_quantile(pa, 1.0).sqrt(),
             accel_tau_s: tau_a,
+            turn_tau_s: (tau_turn > 0.0).then_some(tau_turn),
             mag_var: sm * sm,
             mag_residual_var: sc * sc,
             mag_gate: gm,

@@ -146,8 +146,17 @@ impl AttitudeFilter {
         if !self.initialised {
             return UpdateOutcome::NotInitialised;
         }
+        if !(math::is_finite(&y_a) && math::norm(&y_a) > 0.0) {
+            return self.reject_accel(AttitudeFlags::ACCEL_INVALID, None);
+        }
+        // The turns' centripetal acceleration off the reading, where resolved (turns.rs).
+        let raw = y_a;
+        let y_a = match self.turns.centripetal(&self.rate) {
+            Some(a) if self.d.turn_tau_s.is_some() => math::sub(&raw, &a),
+            _ => raw,
+        };
         let n = math::norm(&y_a);
-        if !(math::is_finite(&y_a) && n > 0.0 && n.is_finite()) {
+        if !(n > 0.0 && n.is_finite()) {
             return self.reject_accel(AttitudeFlags::ACCEL_INVALID, None);
         }
         let (r_s, r_d) = self.accel_noise_vars();
@@ -172,6 +181,9 @@ impl AttitudeFilter {
             }
         }
         let c = math::to_dcm(&self.q);
+        if let Some(tau) = self.d.turn_tau_s {
+            self.turns.add(&raw, &self.rate, &c, g, dt, tau);
+        }
         let y_hat = math::mat_t_vec(&c, &self.d.r_a);
         let nu = math::sub(&y_a, &y_hat);
         let h = vector_h(&y_hat);

@@ -162,14 +162,19 @@ fn cornish_fisher(z: f64, k: f64) -> f64 {
         + (9.0 * z3 * z2 + 256.0 * z3 - 433.0 * z) / (4860.0 * k * s)
 }
 
-/// Student's t quantile with `nu` degrees of freedom: the x with P(t_nu <= x) = p, by the
-/// Cornish–Fisher expansion about the normal quantile (Abramowitz & Stegun 26.7.5, the
-/// terms through `nu^-4`). At `p = 0.9995` the relative error is 2.3e-3 at `nu = 6`, under
-/// 1e-3 from `nu = 8` and under 1e-5 from `nu = 20` (against SciPy's `t.ppf`; tested
-/// against tabulated values); returns NaN for `nu < 1` or `p` outside (0, 1).
+/// Student's t quantile with `nu` degrees of freedom: the x with P(t_nu <= x) = p.
+/// For integer `nu` up to [`T_EXACT_NU`] by bisection on the exact distribution function
+/// (Abramowitz & Stegun 26.7.3 and 26.7.4: finite sums in `theta = atan(x / sqrt(nu))`),
+/// to 1e-12; beyond, and for non-integer `nu`, the Cornish–Fisher expansion about the
+/// normal quantile (A&S 26.7.5, the terms through `nu^-4`), whose relative error at `p =
+/// 0.9995` is 2.3e-3 at `nu = 6`, under 1e-5 from `nu = 20` and 1e-6 at 30 (against
+/// SciPy's `t.ppf`). Returns NaN for `nu < 1` or `p` outside (0, 1).
 pub fn student_t_quantile(p: f64, nu: f64) -> f64 {
     if !(p > 0.0 && p < 1.0 && nu >= 1.0 && nu.is_finite()) {
         return f64::NAN;
+    }
+    if nu.fract() == 0.0 && nu <= T_EXACT_NU {
+        return student_t_exact(p, nu as u32);
     }
     let z = normal_quantile(p);
     let z2 = z * z;
@@ -178,6 +183,56 @@ pub fn student_t_quantile(p: f64, nu: f64) -> f64 {
     let g3 = (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) * z / 384.0;
     let g4 = ((((79.0 * z2 + 776.0) * z2 + 1482.0) * z2 - 1920.0) * z2 - 945.0) * z / 92160.0;
     z + g1 / nu + g2 / (nu * nu) + g3 / nu.powi(3) + g4 / nu.powi(4)
+}
+
+/// Largest integer `nu` [`student_t_quantile`] inverts exactly.
+pub const T_EXACT_NU: f64 = 30.0;
+
+/// `A(theta | nu) = P(|t_nu| <= sqrt(nu) tan theta)` (A&S 26.7.3, even `nu`; 26.7.4, odd).
+fn student_t_two_sided(theta: f64, nu: u32) -> f64 {
+    let (s, c) = theta.sin_cos();
+    let c2 = c * c;
+    if nu.is_multiple_of(2) {
+        // sin th (1 + 1/2 c^2 + 1.3/(2.4) c^4 + ... + 1.3...(nu-3)/(2.4...(nu-2)) c^(nu-2))
+        let (mut term, mut sum) = (1.0, 1.0);
+        for k in (2..nu).step_by(2) {
+            term *= (k - 1) as f64 / k as f64 * c2;
+            sum += term;
+        }
+        s * sum
+    } else {
+        // 2/pi (th + sin th (c + 2/3 c^3 + ... + 2.4...(nu-3)/(1.3...(nu-2)) c^(nu-2)))
+        let mut inner = 0.0;
+        if nu > 1 {
+            let (mut term, mut sum) = (c, c);
+            for k in (3..nu).step_by(2) {
+                term *= (k - 1) as f64 / k as f64 * c2;
+                sum += term;
+            }
+            inner = s * sum;
+        }
+        std::f64::consts::FRAC_2_PI * (theta + inner)
+    }
+}
+
+fn student_t_exact(p: f64, nu: u32) -> f64 {
+    if p < 0.5 {
+        return -student_t_exact(1.0 - p, nu);
+    }
+    let target = 2.0 * p - 1.0;
+    let (mut lo, mut hi) = (0.0_f64, std::f64::consts::FRAC_PI_2);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if student_t_two_sided(mid, nu) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-15 {
+            break;
+        }
+    }
+    (nu as f64).sqrt() * (0.5 * (lo + hi)).tan()
 }
 
 /// Chi-square quantile: the x with P(chi2_k <= x) = p, for k > 0 degrees of freedom
@@ -530,14 +585,21 @@ mod tests {
     fn student_t_quantiles_match_the_tables() {
         // t_nu(0.9995) (two-sided 0.001), and t_nu(0.975), from standard tables.
         for (nu, p, t) in [
+            (1.0, 0.9995, 636.619),
+            (2.0, 0.9995, 31.599),
+            (3.0, 0.9995, 12.924),
+            (4.0, 0.9995, 8.610),
+            (5.0, 0.9995, 6.869),
             (6.0, 0.9995, 5.959),
+            (6.5, 0.9995, 5.6528),
             (10.0, 0.9995, 4.587),
             (30.0, 0.9995, 3.646),
-            (120.0, 0.9995, 3.373),
+            (120.0, 0.9995, 3.3735),
             (10.0, 0.975, 2.228),
         ] {
             let q = student_t_quantile(p, nu);
-            let tol = if nu < 8.0 { 3e-3 } else { 1e-3 };
+            // The expansion (non-integer nu) to 1 %; the exact inversion to table digits.
+            let tol = if nu.fract() != 0.0 { 1e-2 } else { 1e-4 };
             assert!((q / t - 1.0).abs() < tol, "nu {nu} p {p}: {q} vs {t}");
         }
         assert!(student_t_quantile(0.9995, 0.5).is_nan());

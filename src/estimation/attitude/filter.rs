@@ -289,6 +289,8 @@ impl AttitudeFilter {
             value: q,
         })?;
         self.start_at(q);
+        // The fit's sums are in the old navigation axes (turns.rs).
+        self.turns.reset();
         Ok(())
     }
 

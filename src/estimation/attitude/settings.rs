@@ -73,7 +73,8 @@ pub struct AttitudeSettings {
     pub accel_gate_probability: f64,
     /// Window of the fit of the body velocity from the turns, s (`turns.rs`): the
     /// accelerometer update takes the turns' centripetal acceleration `omega x v_hat` off
-    /// its readings where the fit resolves `v_hat`. 0 disables the correction.
+    /// its readings where the fit resolves `v_hat`. 0 disables the correction; otherwise
+    /// at least 2 s (the fit needs two 2 s blocks in its `2 T` window).
     pub accel_turn_time_constant_s: f64,
     /// Magnetometer noise after calibration, std per sample and axis, uT.
     pub mag_noise_std_ut: f64,
@@ -132,12 +133,13 @@ impl AttitudeSettings {
     ///   linear acceleration; with vibration the gate widens with the measured spread
     ///   (`sqrt(chi2_1(0.999)) = 3.3` sigma) so that it keeps rejecting only outliers;
     /// - gates at probability 0.999: one good reading in a thousand refused;
-    /// - `accel_turn_time_constant_s = 20`: the exponential window holds about 40 s, forty
-    ///   of the one-second residuals the fit counts as independent (`turns.rs`), enough for
-    ///   a few turns at city speeds, and a speed change is followed within half a minute.
+    /// - `accel_turn_time_constant_s = 20`: the exponential window holds about 40 s,
+    ///   twenty of the 2 s blocks the fit's covariance is measured over (`turns.rs`),
+    ///   enough for a few turns at city speeds; a step in speed is 63 % followed after
+    ///   20 s and 78 % after 30 s.
     ///   The fit corrects only components it resolves at 99.9 %, so a platform with no
-    ///   steady body velocity (a hand, a hovering rotor, the seven real quadrotor flights)
-    ///   is left as it was;
+    ///   steady body velocity (a hand, a hovering rotor) is left nearly as it was (the
+    ///   seven real quadrotor flights: each roll and pitch within 0.12 deg);
     /// - a 0.3 uT magnetometer (inflated to 0.5 uT for the residuals that vary with the
     ///   attitude), the simulator's default field (50 uT, dip 60 deg, declination 0): set
     ///   the local field;
@@ -301,9 +303,12 @@ impl AttitudeSettings {
             self.accel_noise_time_constant_s,
         )?;
         let pa = probability("accel_gate_probability", self.accel_gate_probability)?;
-        let tau_turn = non_negative(
+        let tau_turn = check(
             "accel_turn_time_constant_s",
+            self.accel_turn_time_constant_s == 0.0
+                || self.accel_turn_time_constant_s >= super::turns::MIN_WINDOW_S,
             self.accel_turn_time_constant_s,
+            &format!("0 (off) or >= {} s", super::turns::MIN_WINDOW_S),
         )?;
         let sm = positive("mag_noise_std_ut", self.mag_noise_std_ut)?;
         let sc = non_negative("mag_residual_std_ut", self.mag_residual_std_ut)?;

@@ -170,6 +170,15 @@ impl AttitudeFilter {
         } else {
             self.d.accel_gate
         };
+        // The fit takes a reading that passes the per-reading norm gate as read or as
+        // corrected, so that a stale velocity cannot lock out the turns that would correct
+        // it (turns.rs).
+        let c = math::to_dcm(&self.q);
+        if let Some(tau) = self.d.turn_tau_s {
+            if (n - g).abs() < gate || (math::norm(&raw) - g).abs() < gate {
+                self.turns.add(&raw, &self.rate, &c, g, dt, tau);
+            }
+        }
         if (n - g).abs() >= gate {
             return self.reject_accel(AttitudeFlags::ACCEL_REJECTED_NORM, None);
         }
@@ -179,10 +188,6 @@ impl AttitudeFilter {
             if (math::norm(&st.mean) - g).abs() >= self.d.accel_gate + 3.0 * mean_std {
                 return self.reject_accel(AttitudeFlags::ACCEL_REJECTED_SUSTAINED, None);
             }
-        }
-        let c = math::to_dcm(&self.q);
-        if let Some(tau) = self.d.turn_tau_s {
-            self.turns.add(&raw, &self.rate, &c, g, dt, tau);
         }
         let y_hat = math::mat_t_vec(&c, &self.d.r_a);
         let nu = math::sub(&y_a, &y_hat);
@@ -506,6 +511,8 @@ impl AttitudeFilter {
 
     /// Realigns the tilt to the measured vertical; returns the rotation angle (rad).
     fn recover_tilt(&mut self, y_a: &Vec3, y_hat: &Vec3) -> f64 {
+        // The fit of the turns is in the old navigation axes: it starts again.
+        self.turns.reset();
         let a = math::scale(y_a, 1.0 / math::norm(y_a));
         let e = math::scale(y_hat, 1.0 / math::norm(y_hat));
         // Rotation R(phi) with R(phi) a = e: the new y_hat = R(phi)' e = a.

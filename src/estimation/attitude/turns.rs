@@ -33,7 +33,7 @@
 //! error slow against the window is not fitted, and the correction cannot feed back on
 //! the error it leaves. The fit is exponentially weighted least squares with time
 //! constant `T` (`accel_turn_time_constant_s`), weights `a_k = max(1/k, dt/T)` on the
-//! running means of `A`, `z`, `A'A`, `A'z` and `z'z`:
+//! running means of `A`, `z`, `A'A` and `A'z`:
 //!
 //! ```text
 //! S_AA = E[A'A] - E[A]' E[A],   S_Az = E[A'z] - E[A]' E[z]
@@ -72,9 +72,10 @@
 //! rule of the online identification's "measured"; Student's t with `nu = n_b - 1`, as
 //! Cameron and Miller advise for few clusters, exact for the few blocks of the first
 //! seconds, so a velocity is used as soon as it stands out of them: from the second
-//! block, where `nu = 1` asks for 637 standard errors), and set to zero otherwise. The body axes, not the principal directions of `S_AA`: on a
-//! platform turning about one axis the other two have equal eigenvalues, and their
-//! eigenvectors would mix a real forward speed into a spurious sideways one. A platform
+//! block, where `nu = 1` asks for 637 standard errors), and set to zero otherwise. The
+//! body axes, not the principal directions of `S_AA`: on a platform turning about one
+//! axis the other two have equal eigenvalues, and their eigenvectors would mix a real
+//! forward speed into a spurious sideways one. A platform
 //! whose turns carry no steady velocity (a hand, a hovering rotor) is not corrected by a
 //! fit to noise, and on a car the poorly excited components (sideways, vertical) do not
 //! ride along with the forward speed.
@@ -82,8 +83,9 @@
 //! A reading enters the fit when it passes the per-reading norm gate either as read or
 //! corrected (a pothole or a knock is not a turn; a stale `v_hat` cannot lock out the
 //! readings that would correct it). `set_attitude` and a tilt recovery restart the fit
-//! (its sums are in the old navigation axes). Fixed size; no allocation; a few 3 x 3 products per reading, and the solve
-//! ten times a second of board time ([`SOLVE_EVERY_S`]).
+//! (its sums are in the old navigation axes). Fixed size; no allocation; a few 3 x 3
+//! products per reading, thirteen per 2 s block, and the solve ten times a second of
+//! board time ([`SOLVE_EVERY_S`]).
 //!
 //! # Limits
 //!
@@ -101,9 +103,12 @@ use nalgebra::{Matrix3, Vector3};
 /// Prior std of each body-axis velocity component, m/s (the ridge of the fit): a road
 /// vehicle or a small aircraft, 50 m/s = 180 km/h.
 pub(super) const PRIOR_SPEED_M_S: f64 = 50.0;
-/// The score's block length `B`, s (module doc): twice the one second over which the
-/// accelerometer's spread is measured, longer than the correlation of the turns and the
-/// linear accelerations of a car within them.
+/// The score's block length `B`, s (module doc): long enough that the blocks of the
+/// vehicle's kind of accelerations (0.02-0.5 Hz) hold the test's level. Measured by
+/// `correlated_anisotropic_accelerations_are_not_taken_for_a_velocity` at zero speed:
+/// 1 s blocks resolved a velocity in 3.3 % of the solves, 2 s under 1 % (0.3 % nominal);
+/// 4 s, in an earlier form of the test (seven blocks before the first), held 0 % but
+/// kept the vehicle uncorrected for its first 28 s.
 const BLOCK_S: f64 = 2.0;
 /// A component of the velocity is used once it is outside this two-sided probability's
 /// interval about zero.
@@ -122,7 +127,6 @@ const SOLVE_EVERY_S: f64 = 0.1;
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct Turns {
     n: u64,
-    t_s: f64,
     m_a: Matrix3<f64>,
     m_z: Vector3<f64>,
     m_aa: Matrix3<f64>,
@@ -182,7 +186,6 @@ impl Turns {
             self.block_s = 0.0;
         }
         self.n = k;
-        self.t_s += dt;
         self.since_solve_s += dt;
         if self.since_solve_s >= SOLVE_EVERY_S {
             self.since_solve_s = 0.0;
@@ -298,7 +301,8 @@ mod tests {
         let v = t.velocity().expect("resolved");
         assert!((v[0] - 12.0).abs() < 0.3, "{v:?}");
         assert!(v[1].abs() < 0.3, "{v:?}");
-        // The rate never leaves body z: the velocity along it is kept at zero by the ridge.
+        // The rate never leaves body z, so nothing in the data moves the velocity along it
+        // (S_Az is exactly zero there; the ridge makes the solve possible).
         assert!(v[2].abs() < 1e-3, "{v:?}");
     }
 

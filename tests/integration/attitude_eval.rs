@@ -493,6 +493,47 @@ fn the_quadrotor_tilt_beats_the_tuned_baselines() {
 
 #[test]
 #[cfg_attr(debug_assertions, ignore = "release only")]
+fn the_turn_fit_resolves_the_speed_the_platform_has() {
+    // turns.rs on the three platforms (seeds 1..=3, 120 s, as the evaluation): the
+    // vehicle's 12 m/s in most of its samples; the hand, which turns without moving on,
+    // in next to none; the simulated rotor, whose thrust with rotor drag makes it fly at
+    // about a metre a second, a velocity of that size, not more.
+    for (name, lo, hi, speed_max) in [
+        ("quadrotor", 0.0, 1.0, 2.0),
+        ("handheld", 0.0, 0.01, 2.0),
+        ("vehicle", 0.8, 1.0, 16.0),
+    ] {
+        let sc = Scenario::load(name).unwrap();
+        let (mut some, mut all, mut speed_sum) = (0usize, 0usize, 0.0_f64);
+        for seed in [1, 2, 3] {
+            let recs = record(&sc, seed, 120.0).unwrap();
+            let mut m = Mekf::new(sc.attitude, Some(recs[0].q_true)).unwrap();
+            for r in &recs {
+                m.step(r);
+                if let Some(v) = m.f.turn_velocity() {
+                    let speed = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    assert!(speed < speed_max, "{name}: {v:?} m/s");
+                    some += 1;
+                    speed_sum += speed;
+                }
+                all += 1;
+            }
+        }
+        let f = some as f64 / all as f64;
+        let mean = speed_sum / some.max(1) as f64;
+        println!("{name}: a velocity resolved in {f:.4} of the samples, mean speed {mean:.2} m/s");
+        assert!(
+            (lo..=hi).contains(&f),
+            "{name}: resolved in {f} of the samples"
+        );
+        if name == "vehicle" {
+            assert!((mean - 12.0).abs() < 1.5, "vehicle: mean speed {mean} m/s");
+        }
+    }
+}
+
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release only")]
 fn the_turn_fit_halves_the_vehicle_roll_error() {
     // Issue 14: on the simulated ground vehicle every turn's centripetal acceleration
     // (omega x v, 2 m/s^2 at 10 deg/s and 12 m/s, with the speed changing by the

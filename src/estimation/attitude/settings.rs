@@ -138,8 +138,9 @@ impl AttitudeSettings {
     ///   enough for a few turns at city speeds; a step in speed is 63 % followed after
     ///   20 s and 78 % after 30 s.
     ///   The fit corrects only components it resolves at 99.9 %, so a platform with no
-    ///   steady body velocity (a hand, a hovering rotor) is left nearly as it was (the
-    ///   seven real quadrotor flights: each roll and pitch within 0.12 deg);
+    ///   steady body velocity (a hand) is left as it was, and a slowly flying rotor gets a
+    ///   small correction (the seven real quadrotor flights: each roll and pitch within
+    ///   0.12 deg of the fit off);
     /// - a 0.3 uT magnetometer (inflated to 0.5 uT for the residuals that vary with the
     ///   attitude), the simulator's default field (50 uT, dip 60 deg, declination 0): set
     ///   the local field;

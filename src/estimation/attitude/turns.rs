@@ -76,8 +76,7 @@
 //! body axes, not the principal directions of `S_AA`: on a platform turning about one
 //! axis the other two have equal eigenvalues, and their eigenvectors would mix a real
 //! forward speed into a spurious sideways one. A platform
-//! whose turns carry no steady velocity (a hand, a hovering rotor) is not corrected by a
-//! fit to noise, and on a car the poorly excited components (sideways, vertical) do not
+//! whose turns carry no steady velocity (a hand) is not corrected by a fit to noise, and on a car the poorly excited components (sideways, vertical) do not
 //! ride along with the forward speed.
 //!
 //! A reading enters the fit when it passes the per-reading norm gate either as read or

@@ -201,18 +201,17 @@ impl Turns {
             return None;
         }
         let n_b = (2.0 * tau / BLOCK_S).floor().min(self.blocks as f64);
+        if n_b < MIN_BLOCKS {
+            return None;
+        }
         // The least-squares solution first (the ridge's prior alone), then M at it, then
         // the ridge from M.
         let v0 = (s_aa + Matrix3::identity() * 1e-12 * scale).try_inverse()? * s_az;
         let m = self.score_cov(&v0);
-        let eps = if n_b >= 1.0 {
-            m.trace() / scale / (n_b * PRIOR_SPEED_M_S * PRIOR_SPEED_M_S)
-        } else {
-            0.0
-        } + 1e-12 * scale;
+        let eps = m.trace() / scale / (n_b * PRIOR_SPEED_M_S * PRIOR_SPEED_M_S) + 1e-12 * scale;
         let inv = (s_aa + Matrix3::identity() * eps).try_inverse()?;
         let v = inv * s_az;
-        if !v.iter().all(|x| x.is_finite()) || n_b < MIN_BLOCKS {
+        if !v.iter().all(|x| x.is_finite()) {
             return None;
         }
         let m = self.score_cov(&v);

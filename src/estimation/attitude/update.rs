@@ -151,10 +151,11 @@ impl AttitudeFilter {
         }
         // The turns' centripetal acceleration off the reading, where resolved (turns.rs).
         let raw = y_a;
-        let y_a = match self.turns.centripetal(&self.rate) {
-            Some(a) if self.d.turn_tau_s.is_some() => math::sub(&raw, &a),
-            _ => raw,
-        };
+        // (None unless the fit runs, i.e. `accel_turn_time_constant_s > 0`.)
+        let y_a = self
+            .turns
+            .centripetal(&self.rate)
+            .map_or(raw, |a| math::sub(&raw, &a));
         let n = math::norm(&y_a);
         if !(n > 0.0 && n.is_finite()) {
             return self.reject_accel(AttitudeFlags::ACCEL_INVALID, None);
